@@ -1,0 +1,125 @@
+"""Run metrics (``metrics.json``), computed from a time series of named columns.
+
+The same function serves the offline simulator, the ROS launcher and the bag report: it only
+needs the columns of :data:`twsbr_core.simulation.COLUMNS` that it uses; a metric whose inputs
+are missing (e.g. no ground truth from a real robot) is reported as ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .simulation import FALL_PITCH, SimulationResult
+
+#: Metrics ignore the first seconds (balancing from the initial lean, observer convergence).
+TRANSIENT_S = 5.0
+#: |alpha-hat - alpha| must stay below this [rad] for the slope estimate to count as settled.
+ALPHA_TOLERANCE_RAD = 0.005
+
+
+def slope_settle_times(t: np.ndarray, alpha: np.ndarray) -> list[float]:
+    """Times [s] at which each change of the true slope is complete (from the alpha column)."""
+    if len(alpha) < 2:
+        return []
+    moving = np.abs(np.diff(alpha)) > 1e-12
+    ends = [i + 1 for i in range(len(moving)) if moving[i] and (i + 1 == len(moving) or not moving[i + 1])]
+    return [float(t[i]) for i in ends]
+
+
+def settle_time(t: np.ndarray, error: np.ndarray, start: float, stop: float, tol: float) -> float:
+    """Seconds after ``start`` until |error| stays below ``tol`` up to ``stop`` (inf if never)."""
+    window = (t >= start) & (t < stop)
+    if not window.any():
+        return math.inf
+    tw, ew = t[window], np.abs(error[window])
+    bad = np.nonzero(ew >= tol)[0]
+    if len(bad) == 0:
+        return 0.0
+    if bad[-1] == len(ew) - 1:
+        return math.inf
+    return float(tw[bad[-1] + 1] - start)
+
+
+def _max_abs(values: np.ndarray) -> float | None:
+    values = values[np.isfinite(values)]
+    return float(np.max(np.abs(values))) if len(values) else None
+
+
+def _rms(values: np.ndarray) -> float | None:
+    values = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(values**2))) if len(values) else None
+
+
+def compute_metrics(
+    series: Mapping[str, np.ndarray], *, wall_seconds: float | None = None
+) -> dict[str, Any]:
+    """Metrics of one run. ``series`` maps column names (see COLUMNS) to equal-length arrays."""
+
+    def col(name: str) -> np.ndarray | None:
+        value = series.get(name)
+        return None if value is None else np.asarray(value, dtype=float)
+
+    t = col("t")
+    if t is None or len(t) == 0:
+        raise ValueError("time series has no samples")
+    late = t > TRANSIENT_S
+
+    def late_error(a: str, b: str, reducer: Any) -> float | None:
+        ca, cb = col(a), col(b)
+        if ca is None or cb is None or not late.any():
+            return None
+        return reducer((ca - cb)[late])
+
+    psi = col("psi")
+    fell = bool(psi is not None and (np.nanmax(np.abs(psi)) > FALL_PITCH or not np.isfinite(psi).all()))
+
+    alpha, alpha_hat = col("alpha"), col("alpha_hat")
+    alpha_final = alpha_settle = None
+    if alpha is not None and alpha_hat is not None:
+        alpha_final = float(abs(alpha_hat[-1] - alpha[-1]))
+        settles = [
+            settle_time(t, alpha_hat - alpha, start, float(t[-1]) + 1e-9, ALPHA_TOLERANCE_RAD)
+            for start in slope_settle_times(t, alpha)
+        ]
+        if settles:
+            worst = max(settles)
+            alpha_settle = None if math.isinf(worst) else worst
+
+    velocity_rmse = {
+        name: late_error(f"{name}_hat", name, _rms) for name in ("x_dot", "psi_dot", "delta_dot")
+    }
+    torques = {}
+    for name in ("c_psi", "c_delta", "c_left", "c_right"):
+        values = col(name)
+        torques[name] = None if values is None else _max_abs(values)
+
+    return {
+        "fell": fell,
+        "x_max_abs_error_m": late_error("x", "x_r", _max_abs),
+        "x_rms_error_m": late_error("x", "x_r", _rms),
+        "psi_ref_max_abs_error_rad": late_error("psi", "psi_ref", _max_abs),
+        "delta_max_abs_error_rad": late_error("delta", "delta_r", _max_abs),
+        "alpha_final_abs_error_rad": alpha_final,
+        "alpha_settle_s": alpha_settle,
+        "velocity_rmse": velocity_rmse,
+        "torque_max_abs_Nm": torques,
+        "sim_seconds": float(t[-1] - t[0]),
+        "wall_seconds": wall_seconds,
+    }
+
+
+def result_series(result: SimulationResult) -> dict[str, np.ndarray]:
+    """Columns of an offline result as a name -> array mapping."""
+    from .simulation import COLUMNS
+
+    return {name: result.data[:, i] for i, name in enumerate(COLUMNS)}
+
+
+def result_metrics(result: SimulationResult) -> dict[str, Any]:
+    metrics = compute_metrics(result_series(result), wall_seconds=result.wall_seconds)
+    metrics["fell"] = metrics["fell"] or result.fell
+    return metrics

@@ -1,0 +1,277 @@
+"""Plant models of the robot on a slope: eq. (1) as printed, and a Lagrange derivation.
+
+Convention (both models, REP 103 body frame: x forward, y left, z up)
+---------------------------------------------------------------------
+State ``x = [x, psi, delta, x_dot, psi_dot, delta_dot]`` (the paper's x1, x2):
+
+- ``x`` [m]: travel of the wheel axle along the slope, forward positive.
+- ``psi`` [rad]: body pitch measured from the *gravity vertical*, positive when the body leans
+  forward (a positive rotation about the body y axis, which points left).
+- ``delta`` [rad]: yaw (heading), counter-clockwise seen from above positive (about +z).
+- ``alpha`` [rad]: terrain inclination, positive when driving forward goes uphill.
+
+Inputs ``u = [C_psi, C_delta]`` [N m]. The factor 2 in g11 and the 2D in g32 say what they are:
+``C_psi = (C_L + C_R) / 2`` is the mean wheel torque and ``C_delta = (C_R - C_L) / 2`` half the
+difference (see :func:`split_torques`). A positive wheel torque drives the wheel forward and
+pitches the body backward (reaction on the body).
+
+Eq. (1) reads ``x1' = x2, x2' = F(x, alpha) + G(x, alpha) u + d(t)`` with
+``F = [f1, f2, 0]``, ``G = [[g11, 0], [g21, 0], [0, g32]]``.
+
+Derivation of the ``physical`` model (Lagrange, no slip, body as a rigid pendulum of mass M_p at
+distance L above the axle, wheels of mass M_r and inertia J_r; yaw decoupled as in the paper)::
+
+    T = 1/2 (2 M_r + 2 J_r / R^2 + M_p) x'^2 + M_p L cos(psi + alpha) x' psi'
+        + 1/2 (M_p L^2 + J_p) psi'^2 + 1/2 J_yaw delta'^2
+    V = (M_p + 2 M_r) g x sin(alpha) + M_p g L cos(psi)
+    Q_x = (C_L + C_R) / R,  Q_psi = -(C_L + C_R),  Q_delta = D (C_R - C_L) / (2 R)
+
+with ``J_yaw = J_delta + (M_r + J_r / R^2) D^2 / 2``. Solving the 2x2 mass matrix gives f1, g11
+and B-bar exactly as printed in the paper; f2 differs in the sign of its slope term and g21 is
+``-R`` times the printed one (the printed g21 has the wrong sign and an extra 1/R).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .params import TABLE_1, RobotParameters
+
+#: Names of the three generalized coordinates, in state order.
+COORDINATES = ("x", "psi", "delta")
+
+Terms = tuple[float, float, float, float, float]
+"""(f1, f2, g11, g21, g32): the nonzero entries of F and G at one point."""
+
+
+class PlantModel:
+    """F, G of eq. (1) and their analytic derivatives with respect to alpha.
+
+    Subclasses choose the sign of f2's slope term and the scale of g21; everything else is
+    shared, so the two models differ exactly where the paper's eq. (1) is wrong.
+    """
+
+    name = "abstract"
+    #: +1 for the paper's f2 slope term, -1 for the derived one.
+    _f2_slope_sign = 0.0
+
+    def __init__(self, params: RobotParameters = TABLE_1) -> None:
+        self.params = params
+        p = params
+        self._I_b = p.M_p * p.L**2 + p.J_p  # body pitch inertia about the axle [kg m^2]
+        self._m_w = 2 * p.M_r * p.R**2 + p.M_p * p.R**2 + 2 * p.J_r  # R^2 x translational mass
+        self._M_t = p.M_p + 2 * p.M_r  # total mass [kg]
+        self._k_c2 = p.M_p**2 * p.L**2 * p.R**2  # coefficient of cos^2 in B-bar
+        self._a1 = self._k_c2 * p.g
+        self._a2 = self._I_b * self._M_t * p.g * p.R**2
+        self._a3 = self._I_b * p.M_p * p.L * p.R**2
+        self._b2 = self._m_w * p.M_p * p.g * p.L
+        self._b3 = p.M_p * self._M_t * p.L * p.R**2 * p.g
+        self._g11_0 = self._I_b * p.R
+        self._g11_c = p.M_p * p.L * p.R**2
+        self._g21_c = p.M_p * p.L * p.R
+        self._g21_scale = self._g21_scale_factor()
+        self.g32 = 2 * p.D / ((p.M_r * p.R + p.J_r / p.R) * p.D**2 + 2 * p.J_delta * p.R)
+        self.yaw_inertia = p.J_delta + (p.M_r + p.J_r / p.R**2) * p.D**2 / 2  # [kg m^2]
+
+    def _g21_scale_factor(self) -> float:
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------------------------------
+    # eq. (1)
+    def B_bar(self, psi: float, alpha: float) -> float:
+        """B-bar of eq. (1) [kg^2 m^4]; always negative (it is -R^2 det M)."""
+        c = math.cos(psi + alpha)
+        return self._k_c2 * c * c - self._m_w * self._I_b
+
+    def terms(self, psi: float, psi_dot: float, alpha: float) -> Terms:
+        """(f1, f2, g11, g21, g32) of eq. (1) at pitch psi [rad], rate psi_dot [rad/s], slope alpha.
+
+        Units: f1 [m/s^2], f2 [rad/s^2], g11 [m/(s^2 N m)], g21 and g32 [rad/(s^2 N m)].
+        """
+        c = math.cos(psi + alpha)
+        s = math.sin(psi + alpha)
+        sp = math.sin(psi)
+        sa = math.sin(alpha)
+        inv_b = 1.0 / (self._k_c2 * c * c - self._m_w * self._I_b)
+        w2 = psi_dot * psi_dot
+        f1 = (self._a1 * sp * c + self._a2 * sa - self._a3 * w2 * s) * inv_b
+        f2 = (
+            self._k_c2 * w2 * s * c - self._b2 * sp + self._f2_slope_sign * self._b3 * sa * c
+        ) * inv_b
+        g11 = -2.0 * (self._g11_0 + self._g11_c * c) * inv_b
+        g21 = self._g21_scale * (self._g21_c * c + self._m_w) * inv_b
+        return f1, f2, g11, g21, self.g32
+
+    def alpha_terms(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, ...]:
+        """Analytic d/dalpha of (f1, f2, g11, g21) (g32 does not depend on alpha)."""
+        c = math.cos(psi + alpha)
+        s = math.sin(psi + alpha)
+        sp = math.sin(psi)
+        sa = math.sin(alpha)
+        ca = math.cos(alpha)
+        inv_b = 1.0 / (self._k_c2 * c * c - self._m_w * self._I_b)
+        # d B_bar / d alpha divided by B_bar: the quotient rule term shared by every entry.
+        rel_db = -2.0 * self._k_c2 * c * s * inv_b
+        w2 = psi_dot * psi_dot
+        n1 = self._a1 * sp * c + self._a2 * sa - self._a3 * w2 * s
+        dn1 = -self._a1 * sp * s + self._a2 * ca - self._a3 * w2 * c
+        sigma = self._f2_slope_sign
+        n2 = self._k_c2 * w2 * s * c - self._b2 * sp + sigma * self._b3 * sa * c
+        dn2 = self._k_c2 * w2 * (c * c - s * s) + sigma * self._b3 * (ca * c - sa * s)
+        n11 = -2.0 * (self._g11_0 + self._g11_c * c)
+        dn11 = 2.0 * self._g11_c * s
+        n21 = self._g21_scale * (self._g21_c * c + self._m_w)
+        dn21 = -self._g21_scale * self._g21_c * s
+        return (
+            (dn1 - n1 * rel_db) * inv_b,
+            (dn2 - n2 * rel_db) * inv_b,
+            (dn11 - n11 * rel_db) * inv_b,
+            (dn21 - n21 * rel_db) * inv_b,
+        )
+
+    # ----------------------------------------------------------------------------------------
+    # Matrix views, for readability next to the paper and for tests.
+    def F(self, state: Sequence[float], alpha: float) -> np.ndarray:
+        """F(x, alpha) of eq. (1), shape (3,)."""
+        f1, f2, *_ = self.terms(state[1], state[4], alpha)
+        return np.array([f1, f2, 0.0])
+
+    def G(self, state: Sequence[float], alpha: float) -> np.ndarray:
+        """G(x, alpha) of eq. (1), shape (3, 2)."""
+        _, _, g11, g21, g32 = self.terms(state[1], state[4], alpha)
+        return np.array([[g11, 0.0], [g21, 0.0], [0.0, g32]])
+
+    def dF_dalpha(self, state: Sequence[float], alpha: float) -> np.ndarray:
+        df1, df2, _, _ = self.alpha_terms(state[1], state[4], alpha)
+        return np.array([df1, df2, 0.0])
+
+    def dG_dalpha(self, state: Sequence[float], alpha: float) -> np.ndarray:
+        _, _, dg11, dg21 = self.alpha_terms(state[1], state[4], alpha)
+        return np.array([[dg11, 0.0], [dg21, 0.0], [0.0, 0.0]])
+
+    def accelerations(
+        self,
+        state: Sequence[float],
+        alpha: float,
+        c_psi: float,
+        c_delta: float,
+        disturbance: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> tuple[float, float, float]:
+        """x2' = F + G u + d of eq. (1): (x'' [m/s^2], psi'' [rad/s^2], delta'' [rad/s^2])."""
+        f1, f2, g11, g21, g32 = self.terms(state[1], state[4], alpha)
+        return (
+            f1 + g11 * c_psi + disturbance[0],
+            f2 + g21 * c_psi + disturbance[1],
+            g32 * c_delta + disturbance[2],
+        )
+
+    # ----------------------------------------------------------------------------------------
+    def energy(self, state: Sequence[float], alpha: float) -> float:
+        """Mechanical energy T + V [J] of the physical robot (see module docstring), V(x=0)=0.
+
+        The same function is used for both models: it is the robot's energy, so a model that
+        does not conserve it with zero input is not the robot's model.
+        """
+        p = self.params
+        _x, psi, _delta, v, w, r = state
+        m11 = 2 * p.M_r + 2 * p.J_r / p.R**2 + p.M_p
+        m12 = p.M_p * p.L * math.cos(psi + alpha)
+        kinetic = 0.5 * m11 * v * v + m12 * v * w + 0.5 * self._I_b * w * w
+        kinetic += 0.5 * self.yaw_inertia * r * r
+        potential = self._M_t * p.g * state[0] * math.sin(alpha) + p.M_p * p.g * p.L * math.cos(psi)
+        return kinetic + potential
+
+    def wheel_power(self, state: Sequence[float], c_psi: float, c_delta: float) -> float:
+        """Mechanical power [W] the motors put in: sum of torque times wheel-vs-body rate."""
+        p = self.params
+        _x, _psi, _delta, v, w, r = state
+        # Wheel angle relative to the body: x/R - psi for the mean, +-D delta/(2R) for yaw.
+        return 2.0 * c_psi * (v / p.R - w) + 2.0 * c_delta * (p.D * r / (2 * p.R))
+
+    def static_residual(self, psi: float, alpha: float) -> float:
+        """f1 g21 - f2 g11 at rest: zero where one C_psi holds both rows of eq. (1) at rest."""
+        f1, f2, g11, g21, _ = self.terms(psi, 0.0, alpha)
+        return f1 * g21 - f2 * g11
+
+    def equilibrium_pitch(self, alpha: float) -> float:
+        """Exact static equilibrium pitch psi_eq [rad] of this model on slope alpha [rad].
+
+        At rest (x'' = psi'' = 0, psi' = 0) one torque must cancel both rows of eq. (1).
+        """
+        guess = physical_equilibrium_pitch(self.params, alpha)
+        lo, hi = guess - 0.5, guess + 0.5
+        return float(brentq(self.static_residual, lo, hi, args=(alpha,), xtol=1e-14))
+
+    def equilibrium_torque(self, psi: float, alpha: float) -> float:
+        """C_psi [N m] that holds the robot at rest at pitch psi on slope alpha (row 1)."""
+        f1, _f2, g11, _g21, _ = self.terms(psi, 0.0, alpha)
+        return -f1 / g11
+
+
+class PhysicalModel(PlantModel):
+    """Eq. (1) re-derived by Lagrange (module docstring): energy-consistent, the default."""
+
+    name = "physical"
+    _f2_slope_sign = -1.0
+
+    def _g21_scale_factor(self) -> float:
+        return 2.0
+
+    def equilibrium_pitch(self, alpha: float) -> float:
+        return physical_equilibrium_pitch(self.params, alpha)
+
+
+class PaperModel(PlantModel):
+    """Eq. (1) exactly as printed (f2 slope sign and g21 as in the paper). Not energy-consistent."""
+
+    name = "paper"
+    _f2_slope_sign = 1.0
+
+    def _g21_scale_factor(self) -> float:
+        return -2.0 / self.params.R
+
+
+def physical_equilibrium_pitch(params: RobotParameters, alpha: float) -> float:
+    """Closed-form static equilibrium of the derived model [rad].
+
+    Moments about the axle: M_p g L sin(psi) = wheel torque = (M_p + 2 M_r) g R sin(alpha).
+    """
+    ratio = (params.M_p + 2 * params.M_r) * params.R * math.sin(alpha) / (params.M_p * params.L)
+    return math.asin(max(-1.0, min(1.0, ratio)))
+
+
+def paper_equilibrium_pitch(params: RobotParameters, alpha: float) -> float:
+    """psi_eq of eq. (18) [rad], as printed (after [31])."""
+    p = params
+    sa = math.sin(alpha)
+    return math.acos(-p.M_r * p.R * sa / p.M_p) - math.acos(
+        p.R * sa / math.sqrt(p.R**2 * sa**2 + p.L**2)
+    )
+
+
+MODELS: dict[str, type[PlantModel]] = {"physical": PhysicalModel, "paper": PaperModel}
+
+
+def make_model(name: str, params: RobotParameters = TABLE_1) -> PlantModel:
+    """Model by name: 'physical' (default, derived) or 'paper' (eq. (1) as printed)."""
+    try:
+        return MODELS[name](params)
+    except KeyError:
+        raise ValueError(f"unknown plant model {name!r}; choose one of {sorted(MODELS)}") from None
+
+
+# --------------------------------------------------------------------------------------------
+# Torque split between (C_psi, C_delta) and the wheels (C_L, C_R).
+def split_torques(c_psi: float, c_delta: float) -> tuple[float, float]:
+    """(C_L, C_R) [N m] from (C_psi, C_delta): C_L = C_psi - C_delta, C_R = C_psi + C_delta."""
+    return c_psi - c_delta, c_psi + c_delta
+
+
+def merge_torques(c_left: float, c_right: float) -> tuple[float, float]:
+    """(C_psi, C_delta) [N m] from wheel torques; the exact inverse of :func:`split_torques`."""
+    return 0.5 * (c_left + c_right), 0.5 * (c_right - c_left)

@@ -1,0 +1,244 @@
+"""Adaptive high-gain observer of eq. (7)-(8) (after Farza et al., Automatica 2009).
+
+System (6): x' = A x + f(x, rho) + g(x, rho) u + B d, y = C x = x1, with n = 6, p = 3 outputs
+and one unknown parameter rho = alpha. The observer (7)::
+
+    xh'   = A xh + g(xh, rh) u + f(xh, rh) - theta Delta^-1 (S^-1 + Y P Y^T) C^T K (C x~)
+    rh'   = -theta P Y^T C^T K (C x~)
+    Y'    = theta (A - S^-1 C^T C) Y + Delta (df/drho + dg/drho u),   Y(0) = 0
+    P'    = -theta P Y^T C^T C Y P + theta P,                          P(0) > 0
+
+with x~ = xh - x (so C x~ = xh1 - y), Delta = diag(I3, I3 / theta) and S-bar the solution of
+(8): S + A^T S + S A = C^T C. f and g are evaluated through the Lipschitz prolongation.
+
+Discretization: between two measurements (any spacing) the observer ODE is integrated with
+fixed-step RK4 substeps no longer than ``max_substep``; the measurement is interpolated
+linearly between the two samples and the input held (zero-order hold), so an irregular or
+missing sample only lengthens one interval.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+
+from .models import PlantModel
+from .prolongation import ProlongationBounds
+
+# Section 4 of the paper: initial estimate and gains.
+PAPER_INITIAL_ESTIMATE = (0.1, 0.24, 0.5, 0.5, 0.5, 0.0)
+PAPER_INITIAL_ALPHA = 0.0
+
+
+def observer_matrices(n_outputs: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C) of eq. (6) for ``n_outputs`` double integrators."""
+    eye, zero = np.eye(n_outputs), np.zeros((n_outputs, n_outputs))
+    a = np.block([[zero, eye], [zero, zero]])
+    b = np.vstack([zero, eye])
+    c = np.hstack([eye, zero])
+    return a, b, c
+
+
+def solve_s_bar(n_outputs: int = 3) -> np.ndarray:
+    """S-bar, the SPD solution of the algebraic Lyapunov equation (8).
+
+    (8) is S + A^T S + S A = C^T C, i.e. (A + I/2)^T S + S (A + I/2) = C^T C, solved here
+    numerically (for this A, C the answer is [[1, -1], [-1, 2]] kron I3).
+    """
+    a, _, c = observer_matrices(n_outputs)
+    shifted = a + 0.5 * np.eye(a.shape[0])
+    # scipy solves M X + X M^H = Q; with M = shifted^T this is (8).
+    s_bar = solve_continuous_lyapunov(shifted.T, c.T @ c)
+    return 0.5 * (s_bar + s_bar.T)
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Design parameters of observer (7).
+
+    Attributes:
+        theta: high-gain parameter theta [1/s] (> 1, paper: 10).
+        p0: initial adaptation gain P(0) [rad^2 per unit of Y^T Y] (> 0, paper: 1).
+        output_gain: K = output_gain * I3, the design matrix K of (7) (paper: identity).
+        max_substep: longest RK4 substep [s] between measurements.
+        p_max: upper bound on P. Not in (7): when C Y fades (alpha-hat at its prolongation
+            bound, no excitation) P' = theta P grows without limit and the gain Y P Y^T makes
+            the ODE stiff; the cap keeps the discretization stable. Inactive in normal runs.
+        initial_estimate: xh(0) = [x, psi, delta, x', psi', delta'] (SI), section 4.
+        initial_alpha: rho-hat(0) [rad], section 4.
+        bounds: the Lipschitz prolongation of section 3.
+    """
+
+    theta: float = 10.0
+    p0: float = 1.0
+    output_gain: float = 1.0
+    max_substep: float = 1e-3
+    p_max: float = 1e3
+    initial_estimate: tuple[float, ...] = PAPER_INITIAL_ESTIMATE
+    initial_alpha: float = PAPER_INITIAL_ALPHA
+    bounds: ProlongationBounds = field(default_factory=ProlongationBounds)
+
+    def __post_init__(self) -> None:
+        checks = {
+            "theta": self.theta > 0,
+            "p0": self.p0 > 0,
+            "output_gain": self.output_gain > 0,
+            "max_substep": self.max_substep > 0,
+            "p_max": self.p_max > self.p0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (math.isfinite(value) and ok):
+                raise ValueError(
+                    f"observer '{name}' must be finite and > 0 (p_max > p0), got {value!r}"
+                )
+        if len(self.initial_estimate) != 6 or not all(
+            math.isfinite(v) for v in self.initial_estimate
+        ):
+            raise ValueError("observer 'initial_estimate' must be 6 finite numbers")
+        object.__setattr__(self, "initial_estimate", tuple(float(v) for v in self.initial_estimate))
+        if not math.isfinite(self.initial_alpha):
+            raise ValueError("observer 'initial_alpha' must be finite")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Observer output at time ``time`` [s]: state estimate (SI, state order) and alpha-hat [rad]."""
+
+    time: float
+    state: tuple[float, ...]
+    alpha: float
+    adaptation_gain: float
+
+
+class AdaptiveObserver:
+    """Observer (7) as a sampled-data estimator: call :meth:`update` with each measurement."""
+
+    def __init__(self, model: PlantModel, config: ObserverConfig | None = None) -> None:
+        self.model = model
+        self.config = config or ObserverConfig()
+        s_bar = solve_s_bar(3)
+        a, _, c = observer_matrices(3)
+        # The structure S^-1 C^T = [l1 I; l2 I] is what makes the scalar code below valid.
+        gain = np.linalg.solve(s_bar, c.T)
+        self.s_bar = s_bar
+        self._l1 = float(gain[0, 0])
+        self._l2 = float(gain[3, 0])
+        expected = np.vstack([self._l1 * np.eye(3), self._l2 * np.eye(3)])
+        if not np.allclose(gain, expected, atol=1e-9):
+            raise RuntimeError("S-bar^-1 C^T lacks the block structure observer (7) relies on")
+        self.reset()
+
+    # --------------------------------------------------------------------------------------
+    def reset(self, time: float | None = None) -> None:
+        """Back to the configured initial estimate, Y = 0, P = P(0)."""
+        cfg = self.config
+        # z = [xh (6), Y (6), P, rho-hat]
+        self._z = [*cfg.initial_estimate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cfg.p0, cfg.initial_alpha]
+        self._time = time
+        self._last_y: tuple[float, float, float] | None = None
+
+    @property
+    def time(self) -> float | None:
+        """Time [s] of the last processed measurement (None before the first)."""
+        return self._time
+
+    def estimate(self) -> Estimate:
+        z = self._z
+        return Estimate(
+            time=self._time if self._time is not None else math.nan,
+            state=tuple(z[:6]),
+            alpha=z[13],
+            adaptation_gain=z[12],
+        )
+
+    def update(
+        self, time: float, measurement: Sequence[float], control: Sequence[float]
+    ) -> Estimate:
+        """Advance to ``time`` [s] and take in ``measurement`` y = [x, psi, delta] (m, rad, rad).
+
+        ``control`` = (C_psi, C_delta) [N m] is the input applied since the previous
+        measurement (held). The first call only sets the time origin.
+
+        Raises:
+            ValueError: if ``time`` goes backwards or the measurement is not 3 finite numbers.
+        """
+        y = (float(measurement[0]), float(measurement[1]), float(measurement[2]))
+        if not all(math.isfinite(v) for v in y):
+            raise ValueError(f"measurement must be finite, got {y}")
+        if self._time is None:
+            self._time, self._last_y = time, y
+            return self.estimate()
+        interval = time - self._time
+        if interval < 0:
+            raise ValueError(f"measurement time went backwards: {time} < {self._time}")
+        if interval > 0:
+            u0, u1 = float(control[0]), float(control[1])
+            steps = max(1, math.ceil(interval / self.config.max_substep - 1e-9))
+            h = interval / steps
+            assert self._last_y is not None
+            y_prev = self._last_y
+            dy = tuple((b - a) / interval for a, b in zip(y_prev, y, strict=True))
+            z = self._z
+            alpha_bound = self.config.bounds.alpha
+            p_max = self.config.p_max
+            for i in range(steps):
+                z = self._rk4(z, i * h, h, y_prev, dy, u0, u1)
+                # Safeguards (see ObserverConfig): P in (0, p_max], alpha-hat projected on Theta.
+                z[12] = min(z[12], p_max)
+                z[13] = max(-alpha_bound, min(alpha_bound, z[13]))
+            self._z = z
+        self._time, self._last_y = time, y
+        return self.estimate()
+
+    # --------------------------------------------------------------------------------------
+    def _rk4(self, z, tau, h, y0, dy, u0, u1):  # noqa: ANN001, ANN202 (hot path, plain lists)
+        f = self._rhs
+        k1 = f(z, tau, y0, dy, u0, u1)
+        z2 = [a + 0.5 * h * b for a, b in zip(z, k1, strict=True)]
+        k2 = f(z2, tau + 0.5 * h, y0, dy, u0, u1)
+        z3 = [a + 0.5 * h * b for a, b in zip(z, k2, strict=True)]
+        k3 = f(z3, tau + 0.5 * h, y0, dy, u0, u1)
+        z4 = [a + h * b for a, b in zip(z, k3, strict=True)]
+        k4 = f(z4, tau + h, y0, dy, u0, u1)
+        h6 = h / 6.0
+        return [
+            a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(z, k1, k2, k3, k4, strict=True)
+        ]
+
+    def _rhs(self, z, tau, y0, dy, u0, u1):  # noqa: ANN001, ANN202
+        """Right-hand side of (7) written out for S^-1 C^T = [l1 I; l2 I], K = k I."""
+        theta = self.config.theta
+        k = self.config.output_gain
+        l1, l2 = self._l1, self._l2
+        x0, x1, x2, v0, v1, v2, y_0, y_1, y_2, y_3, y_4, y_5, p, rho = z
+        psi_s, w_s, rho_s, drho = self.config.bounds.saturate(x1, v1, rho)
+        f1, f2, g11, g21, g32 = self.model.terms(psi_s, w_s, rho_s)
+        df1, df2, dg11, dg21 = self.model.alpha_terms(psi_s, w_s, rho_s)
+        # Output error C x~ = xh1 - y(t), with y linear between the two samples; times K.
+        e0 = k * (x0 - (y0[0] + dy[0] * tau))
+        e1 = k * (x1 - (y0[1] + dy[1] * tau))
+        e2 = k * (x2 - (y0[2] + dy[2] * tau))
+        pq = p * (y_0 * e0 + y_1 * e1 + y_2 * e2)  # P Y^T C^T K C x~
+        theta2 = theta * theta
+        return [
+            v0 - theta * (l1 * e0 + y_0 * pq),
+            v1 - theta * (l1 * e1 + y_1 * pq),
+            v2 - theta * (l1 * e2 + y_2 * pq),
+            f1 + g11 * u0 - theta2 * (l2 * e0 + y_3 * pq),
+            f2 + g21 * u0 - theta2 * (l2 * e1 + y_4 * pq),
+            g32 * u1 - theta2 * (l2 * e2 + y_5 * pq),
+            theta * (y_3 - l1 * y_0),
+            theta * (y_4 - l1 * y_1),
+            theta * (y_5 - l1 * y_2),
+            -theta * l2 * y_0 + (df1 + dg11 * u0) * drho / theta,
+            -theta * l2 * y_1 + (df2 + dg21 * u0) * drho / theta,
+            -theta * l2 * y_2,
+            theta * p * (1.0 - p * (y_0 * y_0 + y_1 * y_1 + y_2 * y_2)),
+            -theta * pq,
+        ]

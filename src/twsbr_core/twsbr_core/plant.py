@@ -1,0 +1,195 @@
+"""The simulated robot: eq. (1) integrated at a fine fixed step, with slope, disturbance, noise.
+
+Used by the offline simulator and by the ROS simulator node alike, so both produce the same
+numbers for the same scenario.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .models import PlantModel, merge_torques
+
+
+@dataclass(frozen=True)
+class SlopeChange:
+    """The terrain inclination moves to ``value`` [rad] from ``time`` [s] over ``duration`` [s].
+
+    ``duration == 0`` is a step; otherwise a linear ramp from the previous value.
+    """
+
+    time: float
+    value: float
+    duration: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (self.time, self.value, self.duration)):
+            raise ValueError("slope change fields must be finite")
+        if self.duration < 0:
+            raise ValueError("slope change 'duration' must be >= 0")
+
+
+@dataclass(frozen=True)
+class SlopeProfile:
+    """alpha(t) [rad]: ``initial`` then a sequence of steps and ramps (sorted by time)."""
+
+    initial: float = 0.0
+    changes: tuple[SlopeChange, ...] = ()
+
+    def __post_init__(self) -> None:
+        times = [c.time for c in self.changes]
+        if times != sorted(times):
+            raise ValueError("slope changes must be sorted by time")
+        for a, b in zip(self.changes, self.changes[1:], strict=False):
+            if a.time + a.duration > b.time:
+                raise ValueError(f"slope change at {b.time} s starts before the one at {a.time} ends")
+
+    def __call__(self, time: float) -> float:
+        value = self.initial
+        for change in self.changes:
+            if time < change.time:
+                break
+            if change.duration > 0 and time < change.time + change.duration:
+                return value + (change.value - value) * (time - change.time) / change.duration
+            value = change.value
+        return value
+
+    def settled_times(self) -> list[float]:
+        """Times [s] at which each change is complete (where alpha stops moving)."""
+        return [c.time + c.duration for c in self.changes]
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    """One disturbance term d_i(t) = amplitude sin(frequency t + phase) on channel i.
+
+    Attributes:
+        channel: 0 (x, [m/s^2]), 1 (psi, [rad/s^2]) or 2 (delta, [rad/s^2]); d enters the
+            accelerations of eq. (1) (the paper labels these N m, but they add to x2').
+        amplitude: [m/s^2] or [rad/s^2].
+        frequency: angular frequency [rad/s].
+        phase: [rad].
+    """
+
+    channel: int
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.channel not in (0, 1, 2):
+            raise ValueError("disturbance 'channel' must be 0 (x), 1 (psi) or 2 (delta)")
+        if not all(math.isfinite(v) for v in (self.amplitude, self.frequency, self.phase)):
+            raise ValueError("disturbance fields must be finite")
+
+
+class Disturbance:
+    """d(t) of eq. (1) as a sum of sinusoids."""
+
+    def __init__(self, terms: Sequence[Sinusoid] = ()) -> None:
+        self.terms = tuple(terms)
+
+    def __call__(self, time: float) -> tuple[float, float, float]:
+        d = [0.0, 0.0, 0.0]
+        for term in self.terms:
+            d[term.channel] += term.amplitude * math.sin(term.frequency * time + term.phase)
+        return d[0], d[1], d[2]
+
+
+class MeasurementNoise:
+    """White measurement noise of the given power on [x, psi, delta].
+
+    ``power`` is a noise power (PSD height) as in Simulink's Band-Limited White Noise block:
+    each sample, taken every ``period`` [s], has variance ``power / period`` (SI units^2 s).
+    """
+
+    def __init__(self, power: float = 0.0, seed: int = 0) -> None:
+        if not (math.isfinite(power) and power >= 0):
+            raise ValueError("noise 'power' must be finite and >= 0")
+        self.power = power
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+
+    def sample(self, period: float) -> tuple[float, float, float]:
+        if self.power == 0.0:
+            return 0.0, 0.0, 0.0
+        n = self._rng.normal(0.0, math.sqrt(self.power / period), 3)
+        return float(n[0]), float(n[1]), float(n[2])
+
+
+class PlantSimulator:
+    """The true robot: state, RK4 integration of eq. (1) under held wheel torques.
+
+    Args:
+        model: the true plant model (physical or paper), with the true parameters.
+        initial_state: [x, psi, delta, x', psi', delta'] at t = 0 (SI).
+        slope: alpha(t).
+        disturbance: d(t).
+        noise: measurement noise.
+        step: longest integration step [s]; each ``advance`` splits its interval evenly.
+    """
+
+    def __init__(
+        self,
+        model: PlantModel,
+        initial_state: Sequence[float],
+        slope: SlopeProfile = SlopeProfile(),
+        disturbance: Disturbance | None = None,
+        noise: MeasurementNoise | None = None,
+        step: float = 5e-4,
+    ) -> None:
+        if len(initial_state) != 6 or not all(math.isfinite(v) for v in initial_state):
+            raise ValueError("plant initial state must be 6 finite numbers")
+        if not (math.isfinite(step) and step > 0):
+            raise ValueError("plant 'step' must be finite and > 0")
+        self.model = model
+        self.slope = slope
+        self.disturbance = disturbance or Disturbance()
+        self.noise = noise or MeasurementNoise()
+        self.step = step
+        self.time = 0.0
+        self.state = [float(v) for v in initial_state]
+
+    @property
+    def alpha(self) -> float:
+        """True slope [rad] now."""
+        return self.slope(self.time)
+
+    def measure(self, period: float) -> tuple[float, float, float]:
+        """Noisy positions y = [x, psi, delta] (m, rad, rad) now; ``period`` is the sample time."""
+        n = self.noise.sample(period)
+        s = self.state
+        return s[0] + n[0], s[1] + n[1], s[2] + n[2]
+
+    def advance(self, duration: float, c_left: float, c_right: float) -> None:
+        """Integrate ``duration`` [s] with wheel torques (C_L, C_R) [N m] held."""
+        if duration <= 0:
+            return
+        c_psi, c_delta = merge_torques(c_left, c_right)
+        steps = max(1, math.ceil(duration / self.step - 1e-9))
+        h = duration / steps
+        t0 = self.time
+        s = self.state
+        f = self._rhs
+        for i in range(steps):
+            t = t0 + i * h
+            k1 = f(t, s, c_psi, c_delta)
+            k2 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], c_psi, c_delta)
+            k3 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], c_psi, c_delta)
+            k4 = f(t + h, [a + h * b for a, b in zip(s, k3, strict=True)], c_psi, c_delta)
+            h6 = h / 6.0
+            s = [
+                a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
+            ]
+        self.state = s
+        self.time = t0 + duration
+
+    def _rhs(self, t: float, s: list[float], c_psi: float, c_delta: float) -> list[float]:
+        d = self.disturbance(t)
+        a = self.model.accelerations(s, self.slope(t), c_psi, c_delta, d)
+        return [s[3], s[4], s[5], a[0], a[1], a[2]]

@@ -1,0 +1,60 @@
+"""Lipschitz prolongation of section 3: smooth saturations of the states and of alpha.
+
+F-tilde(x, rho) = F(sigma(x), sigma_rho(rho)) with sigma = identity on the compact set X (and
+Theta for rho) and bounded outside, so F-tilde and G-tilde are globally Lipschitz. Only psi,
+psi_dot and alpha enter F and G, so only they are saturated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float, float]:
+    """Smooth saturation into the open interval (-bound, bound) and its derivative.
+
+    Identity on ``|value| <= bound - margin``; beyond, ``tanh`` bends it towards ``+-bound``
+    with matching first and second derivatives (C^2), so the prolongation stays smooth.
+
+    Returns:
+        (sigma(value), d sigma / d value).
+    """
+    knee = bound - margin
+    magnitude = abs(value)
+    if magnitude <= knee:
+        return value, 1.0
+    t = math.tanh((magnitude - knee) / margin)
+    return math.copysign(knee + margin * t, value), 1.0 - t * t
+
+
+@dataclass(frozen=True)
+class ProlongationBounds:
+    """Bounds of the compact sets X and Theta (section 3) for the quantities in F and G.
+
+    Attributes:
+        psi: |psi| bound [rad].
+        psi_dot: |psi_dot| bound [rad/s].
+        alpha: |alpha| bound [rad].
+        margin: fraction of each bound over which the saturation bends (0 < margin < 1).
+    """
+
+    psi: float = 1.3
+    psi_dot: float = 20.0
+    alpha: float = 0.6
+    margin: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("psi", "psi_dot", "alpha"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"prolongation bound '{name}' must be finite and > 0")
+        if not 0.0 < self.margin < 1.0:
+            raise ValueError("prolongation 'margin' must be in (0, 1)")
+
+    def saturate(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, float, float, float]:
+        """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
+        psi_s, _ = smooth_saturation(psi, self.psi, self.margin * self.psi)
+        psi_dot_s, _ = smooth_saturation(psi_dot, self.psi_dot, self.margin * self.psi_dot)
+        alpha_s, dalpha = smooth_saturation(alpha, self.alpha, self.margin * self.alpha)
+        return psi_s, psi_dot_s, alpha_s, dalpha

@@ -1,0 +1,158 @@
+"""Reference trajectories: x_r and delta_r with trapezoidal velocity, and psi_ref from alpha-hat.
+
+A trapezoidal velocity profile has bounded, piecewise-constant acceleration, so x_r'' exists
+everywhere (the sliding-mode laws feed it forward). psi_ref follows the slope estimate, either
+by the exact static equilibrium of the controller's model (default) or by eq. (18).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from .models import PlantModel, paper_equilibrium_pitch
+
+PSI_REFERENCE_MODES = ("exact", "paper")
+
+
+@dataclass(frozen=True)
+class TrapezoidalMove:
+    """A rest-to-rest move by ``distance`` starting at ``start`` [s].
+
+    The speed ramps at ``max_acceleration`` up to ``max_speed`` (or less, for a short move:
+    then the profile is triangular), cruises, and ramps down.
+
+    Attributes:
+        start: start time [s].
+        distance: signed displacement [m or rad].
+        max_speed: cruise speed magnitude [m/s or rad/s] (> 0).
+        max_acceleration: acceleration magnitude [m/s^2 or rad/s^2] (> 0).
+    """
+
+    start: float
+    distance: float
+    max_speed: float
+    max_acceleration: float
+
+    def __post_init__(self) -> None:
+        for name in ("start", "distance", "max_speed", "max_acceleration"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"move '{name}' must be finite")
+        if self.max_speed <= 0 or self.max_acceleration <= 0:
+            raise ValueError("move 'max_speed' and 'max_acceleration' must be > 0")
+
+    @property
+    def _shape(self) -> tuple[float, float, float]:
+        """(ramp time, cruise time, peak speed) of the profile."""
+        d = abs(self.distance)
+        a = self.max_acceleration
+        ramp = self.max_speed / a
+        if a * ramp * ramp >= d:  # never reaches cruise speed: triangular profile
+            ramp = math.sqrt(d / a)
+            return ramp, 0.0, a * ramp
+        return ramp, (d - a * ramp * ramp) / self.max_speed, self.max_speed
+
+    @property
+    def duration(self) -> float:
+        ramp, cruise, _ = self._shape
+        return 2 * ramp + cruise
+
+    def sample(self, time: float) -> tuple[float, float, float]:
+        """(position, velocity, acceleration) of the move at ``time``, relative to its start."""
+        ramp, cruise, peak = self._shape
+        a = self.max_acceleration
+        sign = 1.0 if self.distance >= 0 else -1.0
+        t = time - self.start
+        if t <= 0:
+            return 0.0, 0.0, 0.0
+        if t < ramp:
+            return sign * 0.5 * a * t * t, sign * a * t, sign * a
+        d_ramp = 0.5 * a * ramp * ramp
+        if t < ramp + cruise:
+            return sign * (d_ramp + peak * (t - ramp)), sign * peak, 0.0
+        t_down = t - ramp - cruise
+        if t_down < ramp:
+            position = d_ramp + peak * cruise + peak * t_down - 0.5 * a * t_down * t_down
+            return sign * position, sign * (peak - a * t_down), -sign * a
+        return self.distance, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class Profile:
+    """An initial value plus a sum of moves: one coordinate's reference (x_r or delta_r)."""
+
+    initial: float = 0.0
+    moves: tuple[TrapezoidalMove, ...] = ()
+
+    def sample(self, time: float) -> tuple[float, float, float]:
+        """(value, rate, acceleration) at ``time`` [s]."""
+        position, velocity, acceleration = self.initial, 0.0, 0.0
+        for move in self.moves:
+            p, v, a = move.sample(time)
+            position += p
+            velocity += v
+            acceleration += a
+        return position, velocity, acceleration
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    """References at one instant: value, first and second derivative of x_r, psi_ref, delta_r.
+
+    Each triple is (value, rate, acceleration) in SI units; psi_ref is held constant between
+    slope changes (Assumption 1: alpha piecewise constant), so its derivatives are zero.
+    """
+
+    time: float
+    x: tuple[float, float, float]
+    psi: tuple[float, float, float]
+    delta: tuple[float, float, float]
+
+    def as_rows(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
+        """(positions, rates, accelerations), each ordered [x, psi, delta]."""
+        rows = (self.x, self.psi, self.delta)
+        return tuple(tuple(r[i] for r in rows) for i in range(3))  # type: ignore[return-value]
+
+
+class ReferenceGenerator:
+    """x_r(t), delta_r(t) from profiles, psi_ref from the slope estimate alpha-hat.
+
+    Args:
+        model: the controller's internal model, for ``psi_mode='exact'``.
+        x_profile, delta_profile: the trajectories.
+        psi_mode: ``'exact'`` (static equilibrium of ``model``) or ``'paper'`` (eq. (18)).
+        alpha_limit: |alpha-hat| used for psi_ref is clamped here [rad], so a wild estimate
+            cannot ask for a wild lean.
+    """
+
+    def __init__(
+        self,
+        model: PlantModel,
+        x_profile: Profile = Profile(),
+        delta_profile: Profile = Profile(),
+        psi_mode: str = "exact",
+        alpha_limit: float = 0.5,
+    ) -> None:
+        if psi_mode not in PSI_REFERENCE_MODES:
+            raise ValueError(f"psi reference mode must be one of {PSI_REFERENCE_MODES}")
+        self.model = model
+        self.x_profile = x_profile
+        self.delta_profile = delta_profile
+        self.psi_mode = psi_mode
+        self.alpha_limit = alpha_limit
+
+    def psi_reference(self, alpha_hat: float) -> float:
+        """psi_ref [rad] for slope estimate ``alpha_hat`` [rad]."""
+        alpha = max(-self.alpha_limit, min(self.alpha_limit, alpha_hat))
+        if self.psi_mode == "paper":
+            return paper_equilibrium_pitch(self.model.params, alpha)
+        return self.model.equilibrium_pitch(alpha)
+
+    def sample(self, time: float, alpha_hat: float) -> ReferenceSample:
+        return ReferenceSample(
+            time=time,
+            x=self.x_profile.sample(time),
+            psi=(self.psi_reference(alpha_hat), 0.0, 0.0),
+            delta=self.delta_profile.sample(time),
+        )

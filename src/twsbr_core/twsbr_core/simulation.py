@@ -1,0 +1,134 @@
+"""Offline closed loop: plant at its fine step, observer and controller sampled with ZOH.
+
+One control sample k at t_k = k / rate does, in this order (the ROS graph does the same)::
+
+    y_k     = plant.measure()                        # noisy positions
+    est_k   = observer.update(t_k, y_k, u_{k-1})     # (7) over [t_{k-1}, t_k]
+    ref_k   = reference.sample(t_k, est_k.alpha)     # x_r, psi_ref(alpha-hat), delta_r
+    u_k     = controller.compute(est_k, ref_k)       # torques, wheel-limited
+    plant.advance(1 / rate, u_k)                     # RK4 at the plant step, u held
+"""
+
+from __future__ import annotations
+
+import math
+import time as wallclock
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import SlidingModeController
+from .models import make_model
+from .observer import AdaptiveObserver
+from .plant import Disturbance, MeasurementNoise, PlantSimulator
+from .reference import ReferenceGenerator
+from .scenario import Scenario
+from .timebase import period_ns, time_from_ns
+
+#: |psi| above this [rad] counts as a fall (the simulation stops there).
+FALL_PITCH = 1.0
+
+#: Columns of the time series, in order. Units: SI (m, rad, m/s, rad/s, N m).
+COLUMNS = (
+    "t",
+    "x", "psi", "delta", "x_dot", "psi_dot", "delta_dot",
+    "alpha",
+    "y_x", "y_psi", "y_delta",
+    "x_hat", "psi_hat", "delta_hat", "x_dot_hat", "psi_dot_hat", "delta_dot_hat",
+    "alpha_hat", "P",
+    "x_r", "x_r_dot", "x_r_ddot", "psi_ref", "delta_r", "delta_r_dot", "delta_r_ddot",
+    "c_psi", "c_delta", "c_left", "c_right",
+    "s_0", "s_1", "s_2",
+)  # fmt: skip
+
+
+def build_plant(scenario: Scenario) -> PlantSimulator:
+    """The true robot of ``scenario`` (true parameters, slope, disturbance, noise)."""
+    return PlantSimulator(
+        make_model(scenario.plant_model, scenario.true_robot),
+        scenario.initial_state,
+        slope=scenario.slope,
+        disturbance=Disturbance(scenario.disturbance),
+        noise=MeasurementNoise(scenario.noise_power, scenario.noise_seed),
+        step=scenario.plant_step,
+    )
+
+
+def build_observer(scenario: Scenario) -> AdaptiveObserver:
+    return AdaptiveObserver(make_model(scenario.control_model, scenario.robot), scenario.observer)
+
+
+def build_reference(scenario: Scenario) -> ReferenceGenerator:
+    return ReferenceGenerator(
+        make_model(scenario.control_model, scenario.robot),
+        scenario.x_reference,
+        scenario.delta_reference,
+        psi_mode=scenario.psi_reference,
+        alpha_limit=scenario.controller.bounds.alpha,
+    )
+
+
+def build_controller(scenario: Scenario) -> SlidingModeController:
+    return SlidingModeController(
+        make_model(scenario.control_model, scenario.robot), scenario.controller
+    )
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one run: ``data[:, COLUMNS.index(name)]``, one row per control sample."""
+
+    scenario: Scenario
+    data: np.ndarray
+    fell: bool
+    wall_seconds: float
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, COLUMNS.index(name)]
+
+    @property
+    def sim_seconds(self) -> float:
+        return float(self.data[-1, 0]) if len(self.data) else 0.0
+
+
+def simulate(
+    scenario: Scenario, progress: Callable[[float], None] | None = None
+) -> SimulationResult:
+    """Run ``scenario`` offline; ``progress(fraction)`` is called about 100 times."""
+    start = wallclock.perf_counter()
+    plant = build_plant(scenario)
+    observer = build_observer(scenario)
+    reference = build_reference(scenario)
+    controller = build_controller(scenario)
+    step_ns = period_ns(scenario.control_rate)
+    period = time_from_ns(step_ns)
+    n_samples = int(math.floor(scenario.duration / period + 1e-9)) + 1
+    rows = np.full((n_samples, len(COLUMNS)), np.nan)
+    report_every = max(1, n_samples // 100)
+    control = (0.0, 0.0)
+    fell = False
+    k = 0
+    for k in range(n_samples):
+        t = time_from_ns(k * step_ns)
+        plant.time = t  # exact sample times; no drift from summing periods
+        y = plant.measure(period)
+        estimate = observer.update(t, y, control)
+        ref = reference.sample(t, estimate.alpha)
+        command = controller.compute(estimate.state, estimate.alpha, ref)
+        control = (command.c_psi, command.c_delta)
+        sliding = (*command.sliding, math.nan, math.nan)[:3]
+        rows[k] = (
+            t, *plant.state, plant.alpha, *y, *estimate.state, estimate.alpha,
+            estimate.adaptation_gain, *ref.x, ref.psi[0], *ref.delta,
+            command.c_psi, command.c_delta, command.c_left, command.c_right, *sliding,
+        )  # fmt: skip
+        if abs(plant.state[1]) > FALL_PITCH or not all(math.isfinite(v) for v in plant.state):
+            fell = True
+            break
+        plant.advance(time_from_ns((k + 1) * step_ns) - t, command.c_left, command.c_right)
+        if progress is not None and k % report_every == 0:
+            progress(k / n_samples)
+    if progress is not None:
+        progress(1.0)
+    return SimulationResult(scenario, rows[: k + 1], fell, wallclock.perf_counter() - start)

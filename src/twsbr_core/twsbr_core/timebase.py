@@ -1,0 +1,30 @@
+"""Sample times as integer nanoseconds, so offline runs and ROS stamps agree to the bit.
+
+ROS stamps are (sec, nanosec); converting both the offline loop's times and the stamps through
+one function keeps the graph free of numerical differences (same float for the same sample).
+"""
+
+from __future__ import annotations
+
+NS_PER_S = 1_000_000_000
+
+
+def period_ns(rate_hz: float) -> int:
+    """Sample period [ns] of a rate [Hz], rounded to the nanosecond."""
+    if not rate_hz > 0:
+        raise ValueError(f"rate must be > 0, got {rate_hz!r}")
+    return max(1, round(NS_PER_S / rate_hz))
+
+
+def time_from_ns(ns: int) -> float:
+    """Seconds from integer nanoseconds (the one conversion every component uses)."""
+    return ns / NS_PER_S
+
+
+def ns_from_time(seconds: float) -> int:
+    return round(seconds * NS_PER_S)
+
+
+def split_ns(ns: int) -> tuple[int, int]:
+    """(sec, nanosec) for a ROS ``builtin_interfaces/Time``."""
+    return divmod(ns, NS_PER_S)
