@@ -44,7 +44,9 @@ def test_default_law_balances_scenario_2_within_its_disturbance_limits(plant):
     oscillation of about +-0.008 rad (inside its adaptation bandwidth ~theta), and the unmatched
     d1 moves x by a few cm: measured bounds, not the scenario-1 ones.
     """
-    metrics = result_metrics(simulate(load_scenario("paper_scenario_2").with_overrides(plant=plant)))
+    metrics = result_metrics(
+        simulate(load_scenario("paper_scenario_2").with_overrides(plant=plant))
+    )
     assert not metrics["fell"]
     assert metrics["x_max_abs_error_m"] < 0.08
     assert metrics["alpha_final_abs_error_rad"] < 0.012

@@ -47,18 +47,26 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Run a twsbr scenario offline (plant, adaptive observer, sliding-mode law).",
     )
-    parser.add_argument("--scenario", metavar="NAME|FILE",
-                        help="shipped scenario name (see --list) or a YAML file")
+    parser.add_argument(
+        "--scenario", metavar="NAME|FILE", help="shipped scenario name (see --list) or a YAML file"
+    )
     parser.add_argument("--law", choices=LAWS, help="override the control law")
-    parser.add_argument("--plant", choices=sorted(MODELS),
-                        help="override the plant model (also the controller's internal model)")
-    parser.add_argument("--control-rate", type=float, metavar="HZ",
-                        help="observer/controller sample rate [Hz]")
+    parser.add_argument(
+        "--plant",
+        choices=sorted(MODELS),
+        help="override the plant model (also the controller's internal model)",
+    )
+    parser.add_argument(
+        "--control-rate", type=float, metavar="HZ", help="observer/controller sample rate [Hz]"
+    )
     parser.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (replaced)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar and no summary (errors are still reported)")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bar and no summary (errors are still reported)",
+    )
     parser.add_argument("--list", action="store_true", help="list the shipped scenarios")
     return parser
 
@@ -87,10 +95,15 @@ def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], 
         from tqdm import tqdm
     except ImportError:
         return None, None
-    bar = tqdm(total=round(scenario.duration, 6), unit="s", desc=scenario.name,
-               file=sys.stderr, leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
-                          "[{elapsed}<{remaining}]")
+    bar = tqdm(
+        total=round(scenario.duration, 6),
+        unit="s",
+        desc=scenario.name,
+        file=sys.stderr,
+        leave=False,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
+        "[{elapsed}<{remaining}]",
+    )
 
     def update(fraction: float) -> None:
         target = round(min(1.0, max(0.0, fraction)) * scenario.duration, 6)
@@ -162,7 +175,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _error(f"--out {out} exists and is not a folder")
     try:
         scenario = load_scenario(args.scenario).with_overrides(
-            law=args.law, plant=args.plant, control_rate=args.control_rate,
+            law=args.law,
+            plant=args.plant,
+            control_rate=args.control_rate,
             duration=args.duration,
         )
     except ConfigError as exc:

@@ -20,12 +20,19 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .metrics import TRANSIENT_S
+
 LOG = logging.getLogger(__name__)
 
 #: Resolution of the PNGs [dots per inch].
 DPI = 110
 #: Figure size [inch] of a single-axes figure; multi-axes figures grow in height.
 FIGSIZE = (8.0, 4.2)
+
+#: A figure gets an extra "detail" row from this time [s] (the metrics' transient) on ...
+DETAIL_FROM_S = TRANSIENT_S
+#: ... when the whole run spans more than this many times the range after DETAIL_FROM_S.
+DETAIL_RATIO = 3.0
 
 #: Axis label (symbol [unit]) per column.
 LABELS = {
@@ -196,16 +203,61 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
+def _needs_detail(t: np.ndarray, curves: Sequence[np.ndarray]) -> bool:
+    """True when the start-up transient squeezes the rest: span before vs after DETAIL_FROM_S."""
+    late = t >= DETAIL_FROM_S
+    if not curves or late.sum() < 2 or late.all():
+        return False
+    stacked = np.concatenate(list(curves))
+    late_values = np.concatenate([c[late] for c in curves])
+    full_span = np.nanmax(stacked) - np.nanmin(stacked)
+    late_span = np.nanmax(late_values) - np.nanmin(late_values)
+    return bool(np.isfinite(full_span) and full_span > DETAIL_RATIO * max(late_span, 1e-12))
+
+
+@dataclass(frozen=True)
+class _Row:
+    ylabel: str
+    curves: tuple[tuple[_Line, np.ndarray], ...]
+    detail: bool = False
+    zero_line: bool = False
+
+
+def _with_detail(
+    t: np.ndarray, ylabel: str, curves: Sequence[tuple[_Line, np.ndarray]], zero_line: bool = False
+) -> list[_Row]:
+    """The row for ``curves``, plus a detail row when the transient squeezes them."""
+    row = _Row(ylabel, tuple(curves), False, zero_line)
+    if _needs_detail(t, [v for _, v in curves]):
+        return [row, _Row(ylabel, tuple(curves), True, zero_line)]
+    return [row]
+
+
+def _draw(t: np.ndarray, rows: Sequence[_Row], title: str, path: Path) -> Path:
+    fig, axes = _new_figure(len(rows), title)
+    for i, (ax, row) in enumerate(zip(axes, rows)):
+        keep = t >= DETAIL_FROM_S if row.detail else np.ones(len(t), dtype=bool)
+        for line, values in row.curves:
+            ax.plot(t[keep], values[keep], label=line.label, **line.style)
+        if row.zero_line:
+            ax.axhline(0.0, color="k", lw=0.6)
+        if row.detail:
+            ax.set_title(f"detail, t >= {DETAIL_FROM_S:g} s", fontsize=9)
+        _finish_axes(ax, row.ylabel, xlabel=i == len(axes) - 1)
+    return _save(fig, path)
+
+
 def _check_lengths(series: Mapping[str, np.ndarray], n: int) -> None:
     bad = {k: np.shape(v) for k, v in series.items() if np.ndim(v) != 1 or len(v) != n}
     if bad:
         raise ValueError(f"columns must be 1-D with {n} samples like 't'; got {bad}")
 
 
-def write_figures(
-    series: Mapping[str, np.ndarray], out_dir: Path, title: str = ""
-) -> FigureSet:
+def write_figures(series: Mapping[str, np.ndarray], out_dir: Path, title: str = "") -> FigureSet:
     """Draw the run's figures as PNGs into ``out_dir`` (created if needed).
+
+    When the start-up transient dwarfs the rest of a curve, the figure gets a second row
+    showing ``t >= DETAIL_FROM_S`` only.
 
     Figures: ``fig_x``, ``fig_psi``, ``fig_delta``, ``fig_x_dot``, ``fig_psi_dot``,
     ``fig_delta_dot``, ``fig_alpha``, ``fig_torques``, ``fig_wheel_torques``, ``fig_sliding``
@@ -239,31 +291,33 @@ def write_figures(
         if unmet:
             result.skipped[panel.name] = _missing_reason(series, [c for g in unmet for c in g])
             continue
-        fig, axes = _new_figure(len(panel.axes), prefix + panel.title)
-        for i, (ax, spec) in enumerate(zip(axes, panel.axes)):
+        rows: list[_Row] = []
+        for spec in panel.axes:
+            drawn = []
             for line in spec.lines:
                 values = _available(series, line.column)
                 if values is None:
                     continue
                 if line.unless is not None and _available(series, line.unless) is not None:
                     continue
-                ax.plot(t, values, label=line.label, **line.style)
-            _finish_axes(ax, spec.ylabel, xlabel=i == len(axes) - 1)
-        result.written.append(_save(fig, out_dir / f"{panel.name}.png"))
+                drawn.append((line, values))
+            rows.extend(_with_detail(t, spec.ylabel, drawn))
+        result.written.append(_draw(t, rows, prefix + panel.title, out_dir / f"{panel.name}.png"))
 
     sliding = [(c, _available(series, c)) for c in ("s_0", "s_1", "s_2")]
-    sliding = [(c, v) for c, v in sliding if v is not None]
-    if not sliding:
+    present = [(c, v) for c, v in sliding if v is not None]
+    if not present:
         result.skipped["fig_sliding"] = _missing_reason(series, ["s_0", "s_1", "s_2"])
     else:
-        labels = _SLIDING_PAPER if len(sliding) == 3 else _SLIDING_COUPLED
-        fig, axes = _new_figure(len(sliding), prefix + "Sliding variables")
-        for i, (ax, (column, values)) in enumerate(zip(axes, sliding)):
+        labels = _SLIDING_PAPER if len(present) == 3 else _SLIDING_COUPLED
+        rows = []
+        for i, (column, values) in enumerate(present):
             label = labels[i] if i < len(labels) else column
-            ax.plot(t, values, color=f"C{i}", lw=0.9, label=f"{column}: {label.split(' [')[0]}")
-            ax.axhline(0.0, color="k", lw=0.6)
-            _finish_axes(ax, label, xlabel=i == len(axes) - 1)
-        result.written.append(_save(fig, out_dir / "fig_sliding.png"))
+            line = _Line(column, f"{column}: {label.split(' [')[0]}", {"color": f"C{i}", "lw": 0.9})
+            rows.extend(_with_detail(t, label, [(line, values)], zero_line=True))
+        result.written.append(
+            _draw(t, rows, prefix + "Sliding variables", out_dir / "fig_sliding.png")
+        )
 
     for name, reason in result.skipped.items():
         LOG.info("figure %s skipped: %s", name, reason)

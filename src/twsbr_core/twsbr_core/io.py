@@ -58,8 +58,9 @@ def write_timeseries_csv(
         raise ValueError(f"time-series columns must be 1-D and of equal length, got {lengths}")
     table = np.column_stack(arrays) if arrays else np.zeros((0, 0))
     with _atomic_file(path) as handle:
-        np.savetxt(handle, table, fmt=FLOAT_FORMAT, delimiter=",", header=",".join(columns),
-                   comments="")
+        np.savetxt(
+            handle, table, fmt=FLOAT_FORMAT, delimiter=",", header=",".join(columns), comments=""
+        )
     return path
 
 
@@ -153,8 +154,9 @@ def atomic_output_dir(out_dir: str | Path) -> Iterator[Path]:
     try:
         if target.is_dir() and not target.is_symlink():
             # Move the old folder aside first so the swap itself is one rename.
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old",
-                                        dir=target.parent))
+            old = Path(
+                tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
+            )
             os.rmdir(old)
             os.replace(target, old)
             try:

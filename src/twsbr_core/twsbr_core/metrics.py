@@ -26,7 +26,11 @@ def slope_settle_times(t: np.ndarray, alpha: np.ndarray) -> list[float]:
     if len(alpha) < 2:
         return []
     moving = np.abs(np.diff(alpha)) > 1e-12
-    ends = [i + 1 for i in range(len(moving)) if moving[i] and (i + 1 == len(moving) or not moving[i + 1])]
+    ends = [
+        i + 1
+        for i in range(len(moving))
+        if moving[i] and (i + 1 == len(moving) or not moving[i + 1])
+    ]
     return [float(t[i]) for i in ends]
 
 
@@ -75,7 +79,9 @@ def compute_metrics(
         return reducer((ca - cb)[late])
 
     psi = col("psi")
-    fell = bool(psi is not None and (np.nanmax(np.abs(psi)) > FALL_PITCH or not np.isfinite(psi).all()))
+    fell = bool(
+        psi is not None and (np.nanmax(np.abs(psi)) > FALL_PITCH or not np.isfinite(psi).all())
+    )
 
     alpha, alpha_hat = col("alpha"), col("alpha_hat")
     alpha_final = alpha_settle = None

@@ -109,18 +109,25 @@ class PlantModel:
 
     def alpha_terms(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, ...]:
         """Analytic d/dalpha of (f1, f2, g11, g21) (g32 does not depend on alpha)."""
+        return self.terms_and_alpha_terms(psi, psi_dot, alpha)[5:]
+
+    def terms_and_alpha_terms(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, ...]:
+        """(f1, f2, g11, g21, g32, df1, df2, dg11, dg21): :meth:`terms` and their d/dalpha.
+
+        One evaluation of the shared trigonometry, for the observer's hot loop. Each entry is
+        N / B-bar, so d/dalpha = (N' - N B-bar' / B-bar) / B-bar.
+        """
         c = math.cos(psi + alpha)
         s = math.sin(psi + alpha)
         sp = math.sin(psi)
         sa = math.sin(alpha)
         ca = math.cos(alpha)
         inv_b = 1.0 / (self._k_c2 * c * c - self._m_w * self._I_b)
-        # d B_bar / d alpha divided by B_bar: the quotient rule term shared by every entry.
-        rel_db = -2.0 * self._k_c2 * c * s * inv_b
+        rel_db = -2.0 * self._k_c2 * c * s * inv_b  # B-bar' / B-bar
         w2 = psi_dot * psi_dot
+        sigma = self._f2_slope_sign
         n1 = self._a1 * sp * c + self._a2 * sa - self._a3 * w2 * s
         dn1 = -self._a1 * sp * s + self._a2 * ca - self._a3 * w2 * c
-        sigma = self._f2_slope_sign
         n2 = self._k_c2 * w2 * s * c - self._b2 * sp + sigma * self._b3 * sa * c
         dn2 = self._k_c2 * w2 * (c * c - s * s) + sigma * self._b3 * (ca * c - sa * s)
         n11 = -2.0 * (self._g11_0 + self._g11_c * c)
@@ -128,6 +135,11 @@ class PlantModel:
         n21 = self._g21_scale * (self._g21_c * c + self._m_w)
         dn21 = -self._g21_scale * self._g21_c * s
         return (
+            n1 * inv_b,
+            n2 * inv_b,
+            n11 * inv_b,
+            n21 * inv_b,
+            self.g32,
             (dn1 - n1 * rel_db) * inv_b,
             (dn2 - n2 * rel_db) * inv_b,
             (dn11 - n11 * rel_db) * inv_b,

@@ -107,7 +107,7 @@ class ObserverConfig:
 
 @dataclass(frozen=True)
 class Estimate:
-    """Observer output at time ``time`` [s]: state estimate (SI, state order) and alpha-hat [rad]."""
+    """Observer output at ``time`` [s]: state estimate (SI, state order), alpha-hat [rad]."""
 
     time: float
     state: tuple[float, ...]
@@ -218,8 +218,9 @@ class AdaptiveObserver:
         l1, l2 = self._l1, self._l2
         x0, x1, x2, v0, v1, v2, y_0, y_1, y_2, y_3, y_4, y_5, p, rho = z
         psi_s, w_s, rho_s, drho = self.config.bounds.saturate(x1, v1, rho)
-        f1, f2, g11, g21, g32 = self.model.terms(psi_s, w_s, rho_s)
-        df1, df2, dg11, dg21 = self.model.alpha_terms(psi_s, w_s, rho_s)
+        f1, f2, g11, g21, g32, df1, df2, dg11, dg21 = self.model.terms_and_alpha_terms(
+            psi_s, w_s, rho_s
+        )
         # Output error C x~ = xh1 - y(t), with y linear between the two samples; times K.
         e0 = k * (x0 - (y0[0] + dy[0] * tau))
         e1 = k * (x1 - (y0[1] + dy[1] * tau))

@@ -46,7 +46,9 @@ class SlopeProfile:
             raise ValueError("slope changes must be sorted by time")
         for a, b in zip(self.changes, self.changes[1:], strict=False):
             if a.time + a.duration > b.time:
-                raise ValueError(f"slope change at {b.time} s starts before the one at {a.time} ends")
+                raise ValueError(
+                    f"slope change at {b.time} s starts before the one at {a.time} ends"
+                )
 
     def __call__(self, time: float) -> float:
         value = self.initial
@@ -57,6 +59,16 @@ class SlopeProfile:
                 return value + (change.value - value) * (time - change.time) / change.duration
             value = change.value
         return value
+
+    def constant_over(self, start: float, stop: float) -> float | None:
+        """alpha if it does not change on [start, stop] [s], else None (a fast path)."""
+        for change in self.changes:
+            if change.duration == 0.0:
+                if start < change.time <= stop:
+                    return None
+            elif change.time < stop and change.time + change.duration > start:
+                return None
+        return self(start)
 
     def settled_times(self) -> list[float]:
         """Times [s] at which each change is complete (where alpha stops moving)."""
@@ -166,7 +178,7 @@ class PlantSimulator:
         return s[0] + n[0], s[1] + n[1], s[2] + n[2]
 
     def advance(self, duration: float, c_left: float, c_right: float) -> None:
-        """Integrate ``duration`` [s] with wheel torques (C_L, C_R) [N m] held."""
+        """Integrate ``duration`` [s] with wheel torques (C_L, C_R) [N m] held (RK4)."""
         if duration <= 0:
             return
         c_psi, c_delta = merge_torques(c_left, c_right)
@@ -174,13 +186,32 @@ class PlantSimulator:
         h = duration / steps
         t0 = self.time
         s = self.state
-        f = self._rhs
+        constant_alpha = self.slope.constant_over(t0, t0 + duration)
+        slope, disturbance, terms = self.slope, self.disturbance, self.model.terms
+        # Shared by consecutive steps: the end of one is the start of the next.
+        a_end = constant_alpha if constant_alpha is not None else slope(t0)
+        d_end = disturbance(t0)
+
+        def rhs(s: list[float], alpha: float, d: tuple[float, float, float]) -> list[float]:
+            f1, f2, g11, g21, g32 = terms(s[1], s[4], alpha)
+            return [
+                s[3], s[4], s[5],
+                f1 + g11 * c_psi + d[0], f2 + g21 * c_psi + d[1], g32 * c_delta + d[2],
+            ]  # fmt: skip
+
         for i in range(steps):
             t = t0 + i * h
-            k1 = f(t, s, c_psi, c_delta)
-            k2 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], c_psi, c_delta)
-            k3 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], c_psi, c_delta)
-            k4 = f(t + h, [a + h * b for a, b in zip(s, k3, strict=True)], c_psi, c_delta)
+            a0, d0 = a_end, d_end
+            t_mid, t_end = t + 0.5 * h, t + h
+            if constant_alpha is None:
+                a_mid, a_end = slope(t_mid), slope(t_end)
+            else:
+                a_mid = a_end = constant_alpha
+            d_mid, d_end = disturbance(t_mid), disturbance(t_end)
+            k1 = rhs(s, a0, d0)
+            k2 = rhs([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], a_mid, d_mid)
+            k3 = rhs([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], a_mid, d_mid)
+            k4 = rhs([a + h * b for a, b in zip(s, k3, strict=True)], a_end, d_end)
             h6 = h / 6.0
             s = [
                 a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
@@ -188,8 +219,3 @@ class PlantSimulator:
             ]
         self.state = s
         self.time = t0 + duration
-
-    def _rhs(self, t: float, s: list[float], c_psi: float, c_delta: float) -> list[float]:
-        d = self.disturbance(t)
-        a = self.model.accelerations(s, self.slope(t), c_psi, c_delta, d)
-        return [s[3], s[4], s[5], a[0], a[1], a[2]]

@@ -52,7 +52,9 @@ class ProlongationBounds:
         if not 0.0 < self.margin < 1.0:
             raise ValueError("prolongation 'margin' must be in (0, 1)")
 
-    def saturate(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, float, float, float]:
+    def saturate(
+        self, psi: float, psi_dot: float, alpha: float
+    ) -> tuple[float, float, float, float]:
         """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
         psi_s, _ = smooth_saturation(psi, self.psi, self.margin * self.psi)
         psi_dot_s, _ = smooth_saturation(psi_dot, self.psi_dot, self.margin * self.psi_dot)

@@ -50,7 +50,7 @@ from .control import LAWS, ControllerConfig
 from .models import MODELS
 from .observer import ObserverConfig
 from .params import TABLE_1, ConfigError, RobotParameters
-from .plant import SlopeChange, SlopeProfile, Sinusoid
+from .plant import Sinusoid, SlopeChange, SlopeProfile
 from .prolongation import ProlongationBounds
 from .reference import PSI_REFERENCE_MODES, Profile, TrapezoidalMove
 
@@ -241,8 +241,18 @@ def scenario_from_mapping(data: Any, *, where: str = "scenario") -> Scenario:
         data,
         where,
         {
-            "name", "description", "duration", "initial_state", "robot", "plant", "control",
-            "observer", "reference", "slope", "disturbance", "noise",
+            "name",
+            "description",
+            "duration",
+            "initial_state",
+            "robot",
+            "plant",
+            "control",
+            "observer",
+            "reference",
+            "slope",
+            "disturbance",
+            "noise",
         },
     )
     if "name" not in top or not isinstance(top["name"], str) or not top["name"]:
@@ -254,8 +264,17 @@ def scenario_from_mapping(data: Any, *, where: str = "scenario") -> Scenario:
         top.get("control"),
         "control",
         {
-            "rate", "model", "law", "k", "epsilon", "beta", "lambda", "sliding_poles",
-            "torque_limit", "psi_reference", "bounds",
+            "rate",
+            "model",
+            "law",
+            "k",
+            "epsilon",
+            "beta",
+            "lambda",
+            "sliding_poles",
+            "torque_limit",
+            "psi_reference",
+            "bounds",
         },
     )
     observer = _mapping(

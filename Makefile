@@ -1,0 +1,52 @@
+# twsbr build entry points. `make PYTHON=python3.12 venv` picks another interpreter
+# (remove .venv first when switching).
+PYTHON ?= python3
+VENV   ?= .venv
+VPY    := $(VENV)/bin/python
+STAMP  := $(VENV)/.stamp
+PIP_INSTALL := $(VPY) -m pip install --disable-pip-version-check
+
+# twsbr_core first (the ROS packages depend on it), then every other src/*/ package
+# that has a setup.py or pyproject.toml.
+SRC_PKGS = $(wildcard src/twsbr_core/) $(filter-out src/twsbr_core/,$(sort $(wildcard src/*/)))
+
+# Processes started from make talk DDS only over loopback, and find the ament
+# index of packages pip installed into the venv (share/ament_index under $(VENV)).
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+
+.PHONY: venv test demo lint clean
+
+venv: $(STAMP)
+
+# Redone when requirements.txt (or a package's build files, e.g. a new src/* package)
+# is newer than the stamp; the venv itself is only created when $(VPY) is missing.
+# Packages are installed editable with --no-deps/--no-build-isolation: every dependency
+# is pinned in requirements.txt (pip check verifies nothing is missing), and the build
+# uses the pinned setuptools from the venv, so nothing is resolved from an index here.
+$(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/pyproject.toml)
+	@test -x $(VPY) || { echo "creating $(VENV) with $(PYTHON)"; $(PYTHON) -m venv $(VENV); }
+	$(PIP_INSTALL) -r requirements.txt
+	@set -e; for d in $(SRC_PKGS); do \
+	  if [ -f "$$d/setup.py" ] || [ -f "$$d/pyproject.toml" ]; then \
+	    echo "pip install -e $$d"; \
+	    $(PIP_INSTALL) --no-deps --no-build-isolation -e "$$d"; \
+	  fi; \
+	done
+	$(VPY) -m pip check
+	@touch $@
+
+# Tests always stay on loopback, whatever the caller's environment says.
+test: venv
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VPY) -m pytest -q test
+
+demo: venv
+	$(VENV)/bin/twsbr-launch --scenario paper_scenario_1 --mode lockstep --out runs/demo
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache .ruff_cache
+	find . -path ./.git -prune -o \( -name __pycache__ -o -name '*.egg-info' \) -type d -prune -exec rm -rf {} +
+	find src -mindepth 2 -maxdepth 2 -name build -type d -prune -exec rm -rf {} +
