@@ -19,7 +19,7 @@ from .models import PlantModel, merge_torques, split_torques
 from .prolongation import ProlongationBounds
 from .reference import ReferenceSample
 
-LAWS = ("coupled", "paper")
+LAWS = ("coupled", "paper", "lqr")
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,8 @@ class ControllerConfig:
     """Design parameters of the laws (section 4 values as defaults).
 
     Attributes:
-        law: ``'coupled'`` (default, balances) or ``'paper'`` (eq. (21) with (45)).
+        law: ``'coupled'`` (default, balances), ``'paper'`` (eq. (21) with (45)) or ``'lqr'``
+            (the baseline of :mod:`twsbr_core.baseline`: LQR + linear observer, no slope).
         k: reaching gain k of (21) (paper: 16).
         epsilon: boundary-layer width eps of (21) (paper: 0.1).
         beta: linear reaching gain beta of (21) [1/s] (paper: 10).
@@ -182,19 +183,25 @@ class SlidingModeController:
         return c_psi, s
 
     def _limited(self, c_psi: float, c_delta: float, sliding: tuple[float, ...]) -> Command:
-        limit = self.config.torque_limit
-        c_left, c_right = split_torques(c_psi, c_delta)
-        left = max(-limit, min(limit, c_left))
-        right = max(-limit, min(limit, c_right))
-        applied_psi, applied_delta = merge_torques(left, right)
-        return Command(
-            c_psi=applied_psi,
-            c_delta=applied_delta,
-            c_left=left,
-            c_right=right,
-            sliding=sliding,
-            saturated=(left != c_left) or (right != c_right),
-        )
+        return limited_command(c_psi, c_delta, sliding, self.config.torque_limit)
+
+
+def limited_command(
+    c_psi: float, c_delta: float, sliding: tuple[float, ...], torque_limit: float
+) -> Command:
+    """Split (C_psi, C_delta) onto the wheels, clamp each to +-torque_limit [N m], merge back."""
+    c_left, c_right = split_torques(c_psi, c_delta)
+    left = max(-torque_limit, min(torque_limit, c_left))
+    right = max(-torque_limit, min(torque_limit, c_right))
+    applied_psi, applied_delta = merge_torques(left, right)
+    return Command(
+        c_psi=applied_psi,
+        c_delta=applied_delta,
+        c_left=left,
+        c_right=right,
+        sliding=sliding,
+        saturated=(left != c_left) or (right != c_right),
+    )
 
 
 def zero_command(n_sliding: int = 2) -> Command:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .baseline import LinearObserver, LqrController
 from .control import SlidingModeController
 from .models import make_model
 from .observer import AdaptiveObserver
@@ -55,8 +56,12 @@ def build_plant(scenario: Scenario) -> PlantSimulator:
     )
 
 
-def build_observer(scenario: Scenario) -> AdaptiveObserver:
-    return AdaptiveObserver(make_model(scenario.control_model, scenario.robot), scenario.observer)
+def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver:
+    """Observer (7), or the baseline's linear observer when the law is ``lqr``."""
+    model = make_model(scenario.control_model, scenario.robot)
+    if scenario.controller.law == "lqr":
+        return LinearObserver(model, scenario.observer)
+    return AdaptiveObserver(model, scenario.observer)
 
 
 def build_reference(scenario: Scenario) -> ReferenceGenerator:
@@ -69,10 +74,12 @@ def build_reference(scenario: Scenario) -> ReferenceGenerator:
     )
 
 
-def build_controller(scenario: Scenario) -> SlidingModeController:
-    return SlidingModeController(
-        make_model(scenario.control_model, scenario.robot), scenario.controller
-    )
+def build_controller(scenario: Scenario) -> SlidingModeController | LqrController:
+    """The scenario's law: sliding mode (coupled or paper), or the LQR baseline."""
+    model = make_model(scenario.control_model, scenario.robot)
+    if scenario.controller.law == "lqr":
+        return LqrController(model, scenario.controller)
+    return SlidingModeController(model, scenario.controller)
 
 
 @dataclass
@@ -117,7 +124,7 @@ def simulate(
         ref = reference.sample(t, estimate.alpha)
         command = controller.compute(estimate.state, estimate.alpha, ref)
         control = (command.c_psi, command.c_delta)
-        sliding = (*command.sliding, math.nan, math.nan)[:3]
+        sliding = (*command.sliding, math.nan, math.nan, math.nan)[:3]
         rows[k] = (
             t, *plant.state, plant.alpha, *y, *estimate.state, estimate.alpha,
             estimate.adaptation_gain, *ref.x, ref.psi[0], *ref.delta,

@@ -1,0 +1,159 @@
+"""The baseline a user would otherwise pick: LQR at upright plus a linear (Luenberger) observer.
+
+No slope estimate: the observer's alpha-hat is always 0 and psi_ref is that of flat ground, so
+on a slope the baseline leans only as far as its state error makes it. Both classes have the
+interfaces of :class:`~twsbr_core.observer.AdaptiveObserver` and
+:class:`~twsbr_core.control.SlidingModeController`, so the loop and the nodes run them as is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import Command, ControllerConfig, limited_command
+from .models import PlantModel
+from .observer import Estimate, ObserverConfig, observer_matrices
+from .reference import ReferenceSample
+
+
+def linearize_at_upright(model: PlantModel) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of eq. (1) at rest upright on flat ground, state order, u = (C_psi, C_delta)."""
+    h = 1e-6
+    f1p, f2p, *_ = model.terms(h, 0.0, 0.0)
+    f1m, f2m, *_ = model.terms(-h, 0.0, 0.0)
+    _, _, g11, g21, g32 = model.terms(0.0, 0.0, 0.0)
+    a = np.zeros((6, 6))
+    a[0:3, 3:6] = np.eye(3)
+    a[3, 1] = (f1p - f1m) / (2 * h)
+    a[4, 1] = (f2p - f2m) / (2 * h)
+    b = np.zeros((6, 2))
+    b[3, 0], b[4, 0], b[5, 1] = g11, g21, g32
+    return a, b
+
+
+@dataclass(frozen=True)
+class LqrWeights:
+    """Bryson's rule: acceptable magnitudes of each state [SI] and torque [N m]."""
+
+    state: tuple[float, ...] = (0.05, 0.05, 0.05, 0.5, 1.0, 1.0)
+    torque: tuple[float, float] = (20.0, 10.0)
+
+
+def lqr_gain(model: PlantModel, weights: LqrWeights = LqrWeights()) -> np.ndarray:
+    """K (2x6) of u = -K (x - x_ref), by python-control's ``lqr`` on the upright model."""
+    import control  # python-control; imported lazily (it is slow to import)
+
+    a, b = linearize_at_upright(model)
+    q = np.diag([1.0 / v**2 for v in weights.state])
+    r = np.diag([1.0 / v**2 for v in weights.torque])
+    gain, _, _ = control.lqr(a, b, q, r)
+    return np.asarray(gain)
+
+
+class LqrController:
+    """u = -K (x-hat - x_ref) on the upright model; the wheel limit as for the other laws."""
+
+    def __init__(
+        self, model: PlantModel, config: ControllerConfig | None = None,
+        weights: LqrWeights = LqrWeights(),
+    ) -> None:  # fmt: skip
+        self.model = model
+        self.config = config or ControllerConfig(law="lqr")
+        self.gain = lqr_gain(model, weights)
+        self._k = [list(map(float, row)) for row in self.gain]
+
+    def compute(
+        self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
+    ) -> Command:
+        del alpha_hat  # the baseline has no slope estimate
+        x_r, psi_r, delta_r = reference.x, reference.psi, reference.delta
+        error = (
+            state[0] - x_r[0], state[1] - psi_r[0], state[2] - delta_r[0],
+            state[3] - x_r[1], state[4] - psi_r[1], state[5] - delta_r[1],
+        )  # fmt: skip
+        c_psi = -sum(k * e for k, e in zip(self._k[0], error, strict=True))
+        c_delta = -sum(k * e for k, e in zip(self._k[1], error, strict=True))
+        return limited_command(c_psi, c_delta, (), self.config.torque_limit)
+
+
+def luenberger_gain(model: PlantModel, poles: Sequence[float]) -> np.ndarray:
+    """L (6x3) placing the eigenvalues of A - L C at ``poles`` (python-control ``place``)."""
+    import control
+
+    a, _ = linearize_at_upright(model)
+    _, _, c = observer_matrices(3)
+    return np.asarray(control.place(a.T, c.T, list(poles))).T
+
+
+class LinearObserver:
+    """x-hat' = A x-hat + B u + L (y - C x-hat) on the upright model; alpha-hat = 0.
+
+    Discretized like the adaptive observer (RK4 substeps, y linear between samples), so the
+    two are compared on the same footing.
+    """
+
+    def __init__(
+        self, model: PlantModel, config: ObserverConfig | None = None,
+        poles: Sequence[float] = (-8.0, -9.0, -10.0, -11.0, -12.0, -13.0),
+    ) -> None:  # fmt: skip
+        self.model = model
+        self.config = config or ObserverConfig()
+        a, b = linearize_at_upright(model)
+        l_gain = luenberger_gain(model, poles)
+        _, _, c = observer_matrices(3)
+        self._a_lc = a - l_gain @ c
+        self._b = b
+        self._l = l_gain
+        self.reset()
+
+    def reset(self, time: float | None = None) -> None:
+        self._x = np.array(self.config.initial_estimate, dtype=float)
+        self._time = time
+        self._last_y: np.ndarray | None = None
+
+    @property
+    def time(self) -> float | None:
+        return self._time
+
+    def estimate(self) -> Estimate:
+        t = self._time if self._time is not None else math.nan
+        return Estimate(t, tuple(float(v) for v in self._x), 0.0, math.nan)
+
+    def update(
+        self, time: float, measurement: Sequence[float], control: Sequence[float]
+    ) -> Estimate:
+        y = np.array(measurement[:3], dtype=float)
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"measurement must be finite, got {tuple(y)}")
+        if self._time is None:
+            self._time, self._last_y = time, y
+            return self.estimate()
+        interval = time - self._time
+        if interval < 0:
+            raise ValueError(f"measurement time went backwards: {time} < {self._time}")
+        if interval > 0:
+            assert self._last_y is not None
+            u = np.array(control[:2], dtype=float)
+            steps = max(1, math.ceil(interval / self.config.max_substep - 1e-9))
+            h = interval / steps
+            y0, dy = self._last_y, (y - self._last_y) / interval
+            bu = self._b @ u
+
+            def f(x: np.ndarray, tau: float) -> np.ndarray:
+                return self._a_lc @ x + bu + self._l @ (y0 + dy * tau)
+
+            x = self._x
+            for i in range(steps):
+                tau = i * h
+                k1 = f(x, tau)
+                k2 = f(x + 0.5 * h * k1, tau + 0.5 * h)
+                k3 = f(x + 0.5 * h * k2, tau + 0.5 * h)
+                k4 = f(x + h * k3, tau + h)
+                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self._x = x
+        self._time, self._last_y = time, y
+        return self.estimate()
