@@ -57,9 +57,9 @@ class ProlongationBounds:
     ) -> tuple[float, float, float, float]:
         """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
         knee = 1.0 - self.margin
-        if abs(psi) <= knee * self.psi and abs(psi_dot) <= knee * self.psi_dot:
-            if abs(alpha) <= knee * self.alpha:
-                return psi, psi_dot, alpha, 1.0  # inside X x Theta: the identity
+        inside = abs(psi) <= knee * self.psi and abs(psi_dot) <= knee * self.psi_dot
+        if inside and abs(alpha) <= knee * self.alpha:
+            return psi, psi_dot, alpha, 1.0  # inside X x Theta: the identity
         psi_s, _ = smooth_saturation(psi, self.psi, self.margin * self.psi)
         psi_dot_s, _ = smooth_saturation(psi_dot, self.psi_dot, self.margin * self.psi_dot)
         alpha_s, dalpha = smooth_saturation(alpha, self.alpha, self.margin * self.alpha)
