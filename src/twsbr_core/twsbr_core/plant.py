@@ -192,30 +192,35 @@ class PlantSimulator:
         a_end = constant_alpha if constant_alpha is not None else slope(t0)
         d_end = disturbance(t0)
 
-        def rhs(s: list[float], alpha: float, d: tuple[float, float, float]) -> list[float]:
-            f1, f2, g11, g21, g32 = terms(s[1], s[4], alpha)
-            return [
-                s[3], s[4], s[5],
-                f1 + g11 * c_psi + d[0], f2 + g21 * c_psi + d[1], g32 * c_delta + d[2],
-            ]  # fmt: skip
+        def acc(psi: float, w: float, alpha: float, d: tuple[float, float, float]):  # noqa: ANN202
+            f1, f2, g11, g21, g32 = terms(psi, w, alpha)
+            return f1 + g11 * c_psi + d[0], f2 + g21 * c_psi + d[1], g32 * c_delta + d[2]
 
+        # RK4 written out on the six scalars (x1' = x2 makes half of each stage trivial).
+        x, p, q, v, w, r = s
+        hh, h6 = 0.5 * h, h / 6.0
         for i in range(steps):
             t = t0 + i * h
             a0, d0 = a_end, d_end
-            t_mid, t_end = t + 0.5 * h, t + h
+            t_mid, t_end = t + hh, t + h
             if constant_alpha is None:
                 a_mid, a_end = slope(t_mid), slope(t_end)
             else:
                 a_mid = a_end = constant_alpha
             d_mid, d_end = disturbance(t_mid), disturbance(t_end)
-            k1 = rhs(s, a0, d0)
-            k2 = rhs([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], a_mid, d_mid)
-            k3 = rhs([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], a_mid, d_mid)
-            k4 = rhs([a + h * b for a, b in zip(s, k3, strict=True)], a_end, d_end)
-            h6 = h / 6.0
-            s = [
-                a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
-            ]
+            ax1, ap1, aq1 = acc(p, w, a0, d0)
+            v2, w2, r2 = v + hh * ax1, w + hh * ap1, r + hh * aq1
+            ax2, ap2, aq2 = acc(p + hh * w, w2, a_mid, d_mid)
+            v3, w3, r3 = v + hh * ax2, w + hh * ap2, r + hh * aq2
+            ax3, ap3, aq3 = acc(p + hh * w2, w3, a_mid, d_mid)
+            v4, w4, r4 = v + h * ax3, w + h * ap3, r + h * aq3
+            ax4, ap4, aq4 = acc(p + h * w3, w4, a_end, d_end)
+            x += h6 * (v + 2.0 * (v2 + v3) + v4)
+            p += h6 * (w + 2.0 * (w2 + w3) + w4)
+            q += h6 * (r + 2.0 * (r2 + r3) + r4)
+            v += h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4)
+            w += h6 * (ap1 + 2.0 * (ap2 + ap3) + ap4)
+            r += h6 * (aq1 + 2.0 * (aq2 + aq3) + aq4)
+        s = [x, p, q, v, w, r]
         self.state = s
         self.time = t0 + duration
