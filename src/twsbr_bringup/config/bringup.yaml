@@ -1,0 +1,2 @@
+twsbr_launch:
+  ros__parameters: {}

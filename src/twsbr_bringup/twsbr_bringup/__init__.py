@@ -1,0 +1,1 @@
+"""Launcher and shared rclpy helpers for the twsbr nodes."""

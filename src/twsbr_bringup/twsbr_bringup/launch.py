@@ -1,0 +1,362 @@
+"""``twsbr-launch``: run the four nodes as processes, record the run, write CSV + metrics.
+
+::
+
+    twsbr-launch --scenario paper_scenario_1 --mode lockstep --duration 25 --out runs/demo
+
+starts ``twsbr_sim``, ``twsbr_observer``, ``twsbr_reference`` and ``twsbr_controller``
+(``python -m <package>.<module> --ros-args -p ...``, with ``use_sim_time`` in lockstep) in
+an environment from :func:`~twsbr_bringup.executors.default_ros_env` (LOCALHOST discovery
+unless the user chose otherwise), and an in-process monitor node that subscribes to every
+topic of the graph and assembles one row per sample stamp in the columns of
+:data:`twsbr_core.simulation.COLUMNS`. The simulator waits for the monitor before step 0
+(``wait_for_monitor``), so every sample is recorded. When the simulator exits (end of the
+scenario or a fall) the other nodes are stopped (SIGINT, then SIGTERM / SIGKILL after
+timeouts) and ``DIR/timeseries.csv``, ``DIR/metrics.json`` and ``DIR/figures/*.png`` are
+written with the offline simulator's writers (:mod:`twsbr_core.io`, :mod:`twsbr_core.figures`).
+SIGINT / SIGTERM to the launcher are forwarded.
+
+Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
+a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
+from trajectory_msgs.msg import JointTrajectory
+
+from twsbr_core.cli import scenario_block
+from twsbr_core.control import LAWS
+from twsbr_core.figures import write_figures
+from twsbr_core.io import write_json_atomic, write_timeseries_csv
+from twsbr_core.metrics import compute_metrics
+from twsbr_core.params import ConfigError
+from twsbr_core.simulation import COLUMNS
+from twsbr_core.timebase import time_from_ns
+
+from . import topics
+from .executors import default_ros_env, make_executor
+from .params import scenario_from_parameters
+from .runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
+
+#: Node processes: (name, module run with ``python -m``).
+NODES = (
+    ('sim', 'twsbr_sim.sim_node'),
+    ('observer', 'twsbr_observer.observer_node'),
+    ('reference', 'twsbr_reference.reference_node'),
+    ('controller', 'twsbr_controller.controller_node'),
+)
+#: Seconds to wait for the monitor to receive the last samples after the simulator exits.
+DRAIN_TIMEOUT_S = 3.0
+#: Seconds a node gets to exit after SIGINT, then after SIGTERM, before SIGKILL.
+SIGINT_TIMEOUT_S = 5.0
+SIGTERM_TIMEOUT_S = 2.0
+
+EXIT_NODE_FAILED = 1
+EXIT_CONFIG = 2
+
+_INDEX = {name: i for i, name in enumerate(COLUMNS)}
+# Bits of the topics that contribute to a row.
+_GT, _SLOPE, _MEAS, _EST, _EST_SLOPE, _REF, _EFFORT, _SLIDING = (1 << i for i in range(8))
+ALL_TOPICS = (1 << 8) - 1
+
+
+class Monitor(Node):
+    """Records every topic of the graph into rows keyed by stamp (integer ns)."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__('twsbr_monitor', context=context)
+        self.rows: dict[int, list[float]] = {}
+        self.masks: dict[int, int] = {}
+        self.first_wall: float | None = None
+        self.last_wall: float | None = None
+        subs = (
+            (JointState, topics.GROUND_TRUTH_STATE, self._on_ground_truth),
+            (JointState, topics.GROUND_TRUTH_SLOPE, self._on_slope),
+            (JointState, topics.MEASURED_POSITIONS, self._on_measurement),
+            (JointState, topics.ESTIMATED_STATE, self._on_estimate),
+            (JointState, topics.ESTIMATED_SLOPE, self._on_estimated_slope),
+            (JointTrajectory, topics.REFERENCE, self._on_reference),
+            (JointState, topics.CONTROL_EFFORT, self._on_effort),
+            (JointState, topics.SLIDING_VARIABLES, self._on_sliding),
+        )
+        for msg_type, topic, callback in subs:
+            self.create_subscription(msg_type, topic, callback, DATA_QOS)
+        self._ready_sent = False
+        self._ready_pub = self.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS)
+
+    def _row(self, stamp: Any, bit: int) -> list[float]:
+        ns = stamp_ns(stamp)
+        row = self.rows.get(ns)
+        if row is None:
+            row = [math.nan] * len(COLUMNS)
+            row[0] = time_from_ns(ns)
+            self.rows[ns] = row
+            self.masks[ns] = 0
+        mask = self.masks[ns] | bit
+        self.masks[ns] = mask
+        if ns == 0 and mask == ALL_TOPICS and not self._ready_sent:
+            self._ready_sent = True
+            self._ready_pub.publish(Empty())
+        return row
+
+    def _put(self, row: list[float], first: str, values: Sequence[float]) -> None:
+        i = _INDEX[first]
+        row[i : i + len(values)] = values
+
+    def _on_ground_truth(self, msg: JointState) -> None:
+        now = time.monotonic()
+        if self.first_wall is None:
+            self.first_wall = now
+        self.last_wall = now
+        row = self._row(msg.header.stamp, _GT)
+        self._put(row, 'x', [*msg.position[:3], *msg.velocity[:3]])
+
+    def _on_slope(self, msg: JointState) -> None:
+        self._put(self._row(msg.header.stamp, _SLOPE), 'alpha', msg.position[:1])
+
+    def _on_measurement(self, msg: JointState) -> None:
+        self._put(self._row(msg.header.stamp, _MEAS), 'y_x', msg.position[:3])
+
+    def _on_estimate(self, msg: JointState) -> None:
+        row = self._row(msg.header.stamp, _EST)
+        self._put(row, 'x_hat', [*msg.position[:3], *msg.velocity[:3]])
+
+    def _on_estimated_slope(self, msg: JointState) -> None:
+        row = self._row(msg.header.stamp, _EST_SLOPE)
+        self._put(row, 'alpha_hat', [msg.position[0], msg.effort[0] if msg.effort else math.nan])
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        if not msg.points:
+            return
+        pt = msg.points[0]
+        p, v, a = pt.positions, pt.velocities, pt.accelerations
+        row = self._row(msg.header.stamp, _REF)
+        self._put(row, 'x_r', [p[0], v[0], a[0], p[1], p[2], v[2], a[2]])
+
+    def _on_effort(self, msg: JointState) -> None:
+        self._put(self._row(msg.header.stamp, _EFFORT), 'c_psi', msg.effort[:4])
+
+    def _on_sliding(self, msg: JointState) -> None:
+        values = list(msg.position[:3])
+        values += [math.nan] * (3 - len(values))
+        self._put(self._row(msg.header.stamp, _SLIDING), 's_0', values)
+
+    # ------------------------------------------------------------------------------------
+    def complete(self) -> bool:
+        """Whether every recorded sample has all its topics (the last one included)."""
+        masks = list(self.masks.values())
+        return bool(masks) and all(m == ALL_TOPICS for m in masks)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Columns of the rows that have ground truth, in stamp order."""
+        stamps = sorted(ns for ns, m in list(self.masks.items()) if m & _GT)
+        data = np.array([self.rows[ns] for ns in stamps], dtype=float).reshape(-1, len(COLUMNS))
+        return {name: data[:, i] for i, name in enumerate(COLUMNS)}
+
+
+def _param(name: str, value: Any) -> list[str]:
+    if isinstance(value, bool):
+        text = 'true' if value else 'false'
+    elif isinstance(value, float):
+        text = repr(value)  # always with a decimal point or exponent: a ROS double
+    else:
+        text = str(value)
+    return ['-p', f'{name}:={text}']
+
+
+def node_commands(args: argparse.Namespace) -> dict[str, list[str]]:
+    """Command line of each node process for the parsed launcher arguments."""
+    scenario = args.scenario
+    if Path(scenario).suffix in ('.yaml', '.yml') or Path(scenario).exists():
+        scenario = str(Path(scenario).resolve())
+    common = _param('scenario', scenario)
+    if args.mode == 'lockstep':
+        common += _param('use_sim_time', True)
+    per_node: dict[str, list[str]] = {name: [] for name, _ in NODES}
+    per_node['sim'] += _param('mode', args.mode) + _param('wait_for_monitor', True)
+    per_node['sim'] += _param('exit_at_end', True)
+    if args.duration is not None:
+        per_node['sim'] += _param('duration', float(args.duration))
+    if args.rate is not None:
+        per_node['sim'] += _param('rate_hz', float(args.rate))
+    if args.plant is not None:  # as Scenario.with_overrides(plant=): plant and internal model
+        per_node['sim'] += _param('plant_model', args.plant)
+        for name in ('observer', 'reference', 'controller'):
+            per_node[name] += _param('model', args.plant)
+    if args.law is not None:
+        per_node['controller'] += _param('law', args.law)
+    return {
+        name: [sys.executable, '-m', module, '--ros-args', *common, *per_node[name]]
+        for name, module in NODES
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='twsbr-launch', description='Run the twsbr ROS 2 graph on a scenario and record it.'
+    )
+    parser.add_argument('--scenario', default='paper_scenario_1',
+                        help='shipped scenario name or YAML file (default: %(default)s)')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    parser.add_argument('--duration', type=float, help='run length [s] (default: scenario)')
+    parser.add_argument('--law', choices=LAWS, help='control law override')
+    parser.add_argument('--plant', choices=('physical', 'paper'),
+                        help='plant and internal model override')
+    parser.add_argument('--rate', type=float, help='control/sample rate [Hz]')
+    parser.add_argument('--record', action='store_true', help='record a bag (not implemented)')
+    parser.add_argument('--no-figures', action='store_true', help='skip DIR/figures/*.png')
+    parser.add_argument('--timeout', type=float, default=0.0,
+                        help='abort after this many wall seconds (0 = none)')
+    parser.add_argument('--out', required=True, type=Path, help='output directory')
+    return parser
+
+
+class _Stop:
+    """Signal latch: the first SIGINT / SIGTERM asks the main loop to stop."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+
+
+def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
+    """SIGINT every live child; SIGTERM then SIGKILL the ones that do not exit in time."""
+    for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT_S), (signal.SIGTERM, SIGTERM_TIMEOUT_S),
+                         (signal.SIGKILL, 5.0)):
+        alive = [p for p in procs.values() if p.poll() is None]
+        if not alive:
+            return
+        for p in alive:
+            p.send_signal(sig)
+        deadline = time.monotonic() + timeout
+        for p in alive:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(max(0.0, deadline - time.monotonic()))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``twsbr-launch``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    if args.record:
+        print('twsbr-launch: --record is not implemented yet; ignored', file=sys.stderr)
+    try:
+        scenario = scenario_from_parameters(
+            args.scenario,
+            duration=args.duration or 0.0,
+            control_rate=args.rate or 0.0,
+            law=args.law or '',
+            plant_model=args.plant or '',
+            control_model=args.plant or '',
+        )
+    except (ConfigError, ValueError) as exc:
+        print(f'twsbr-launch: {exc}', file=sys.stderr)
+        return EXIT_CONFIG
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    env = default_ros_env()
+
+    stop = _Stop()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    monitor = Monitor(context)
+    executor = make_executor(context)
+    executor.add_node(monitor)
+    stopped = Future()
+    spinner = threading.Thread(
+        target=spin_until, args=(executor, stopped, context), name='twsbr-monitor',
+        daemon=True,
+    )
+    spinner.start()
+
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    status = 0
+    wall_start = time.monotonic()
+    try:
+        for name, cmd in node_commands(args).items():
+            procs[name] = subprocess.Popen(cmd, env=env, start_new_session=True)
+        while True:
+            if stop.signum is not None:
+                print(f'twsbr-launch: signal {stop.signum}; stopping', file=sys.stderr)
+                status = 128 + stop.signum
+                break
+            sim_code = procs['sim'].poll()
+            if sim_code is not None:
+                if sim_code != 0:
+                    print(f'twsbr-launch: sim exited with status {sim_code}', file=sys.stderr)
+                    status = EXIT_NODE_FAILED
+                break
+            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            if dead:
+                print(f'twsbr-launch: node(s) exited early: {dead}', file=sys.stderr)
+                status = EXIT_NODE_FAILED
+                break
+            if args.timeout and time.monotonic() - wall_start > args.timeout:
+                print(f'twsbr-launch: timeout after {args.timeout:g} s', file=sys.stderr)
+                status = EXIT_NODE_FAILED
+                break
+            time.sleep(0.02)
+        if status == 0:
+            deadline = time.monotonic() + DRAIN_TIMEOUT_S
+            while not monitor.complete() and time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        _stop_children(procs)
+        stopped.set_result(None)
+        spinner.join(timeout=5.0)
+        context.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    for name, p in procs.items():
+        if p.returncode not in (0, None) and status == 0:
+            print(f'twsbr-launch: {name} exited with status {p.returncode}', file=sys.stderr)
+            status = EXIT_NODE_FAILED
+
+    series = monitor.series()
+    n = len(series['t'])
+    wall = (monitor.last_wall - monitor.first_wall) if monitor.first_wall is not None else None
+    write_timeseries_csv(out / 'timeseries.csv', series)
+    if n == 0:
+        print('twsbr-launch: no samples recorded', file=sys.stderr)
+        return status or EXIT_NODE_FAILED
+    metrics = compute_metrics(series, wall_seconds=wall)
+    metrics['scenario'] = scenario_block(scenario)
+    metrics['mode'] = args.mode
+    metrics['samples'] = n
+    metrics['steps_per_second'] = n / wall if wall else None
+    write_json_atomic(out / 'metrics.json', metrics)
+    print(json.dumps(metrics, indent=2))
+    if not args.no_figures:
+        try:
+            write_figures(series, out / 'figures', title=scenario.name)
+        except Exception as exc:  # figures are a bonus: never fail the run on them
+            print(f'twsbr-launch: figures failed: {exc}', file=sys.stderr)
+    return status
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Sliding-mode controller node for the two-wheeled self-balancing robot."""

@@ -1,0 +1,1 @@
+"""Adaptive state observer node for the two-wheeled self-balancing robot."""

@@ -1,0 +1,178 @@
+"""Observer node: ROS adapter around ``twsbr_core.observer.AdaptiveObserver`` (eq. (7)-(8)).
+
+Subscribes ``measured_positions`` (JointState x [m], psi [rad], delta [rad]) and
+``control_effort`` (JointState effort [C_psi, C_delta, C_L, C_R] [N m]); publishes, stamped
+with the measurement's stamp t_k:
+
+* ``estimated_state``: JointState [x, psi, delta], position + velocity = x-hat (SI);
+* ``estimated_slope``: JointState [alpha], position = [alpha-hat] [rad], effort = [P], the
+  scalar adaptation gain P of (7) (a covariance-like gain, rad^2 per unit of Y^T Y).
+
+The observer integrates [t_{k-1}, t_k] with the torques applied over that interval, i.e. the
+``control_effort`` stamped t_{k-1}. With ``use_sim_time`` (lockstep) a measurement waits for
+that command (buffered; at most ``command_wait_timeout`` seconds of wall time, then the latest
+command is used); on wall time (realtime) the latest command received is used. A measurement
+with the stamp of the previous one is a resend: the last estimate is published again.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from twsbr_bringup import topics
+from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_bringup.runtime import DATA_QOS, run_node, set_stamp, stamp_ns, use_sim_time
+from twsbr_core.observer import Estimate
+from twsbr_core.simulation import build_observer
+from twsbr_core.timebase import time_from_ns
+
+#: Period [s] of the steady-clock check of a measurement waiting for its command.
+WAIT_CHECK_PERIOD_S = 0.1
+
+
+class ObserverNode(Node):
+    """Adaptive observer node (see the module docstring for the topics)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('twsbr_observer', **kwargs)
+        scenario_name = declare_scenario(self)
+        changes = {
+            'theta': declare(self, 'theta', 0.0, 'High-gain parameter theta [1/s] '
+                             '(0 = scenario).', float_range=positive_range()),
+            'p0': declare(self, 'p0', 0.0, 'Initial adaptation gain P(0) (0 = scenario).',
+                          float_range=positive_range()),
+            'output_gain': declare(self, 'output_gain', 0.0, 'K = output_gain * I3 of (7) '
+                                   '(0 = scenario).', float_range=positive_range()),
+            'max_substep': declare(self, 'max_substep', 0.0, 'Longest RK4 substep [s] between '
+                                   'measurements (0 = scenario).', float_range=positive_range()),
+        }
+        model = declare(self, 'model', '',
+                        "Internal model: physical | paper ('' = scenario).")
+        self.command_wait_timeout = declare(
+            self, 'command_wait_timeout', 5.0,
+            'Lockstep: longest wait [s, wall clock] of a measurement for the control_effort '
+            'of the previous sample before the latest one is used (0 = never wait).',
+            float_range=(0.0, 3600.0),
+        )
+        self.scenario = scenario_from_parameters(
+            scenario_name, observer=changes, control_model=model
+        )
+        self.observer = build_observer(self.scenario)
+        self.wait_for_command = use_sim_time(self) and self.command_wait_timeout > 0
+
+        self._last_ns: int | None = None  # stamp of the last processed measurement
+        self._pending: deque[tuple[int, tuple[float, float, float], float]] = deque()
+        self._controls: dict[int, tuple[float, float]] = {}  # stamp -> (C_psi, C_delta)
+        self._latest_control = (0.0, 0.0)
+        self._have_estimate = False
+
+        self._state_msg = JointState(name=list(topics.COORDINATES))
+        self._slope_msg = JointState(name=list(topics.SLOPE))
+        self._state_pub = self.create_publisher(JointState, topics.ESTIMATED_STATE, DATA_QOS)
+        self._slope_pub = self.create_publisher(JointState, topics.ESTIMATED_SLOPE, DATA_QOS)
+        self.create_subscription(
+            JointState, topics.MEASURED_POSITIONS, self._on_measurement, DATA_QOS
+        )
+        self.create_subscription(JointState, topics.CONTROL_EFFORT, self._on_control, DATA_QOS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.wait_for_command:
+            self.create_timer(WAIT_CHECK_PERIOD_S, self._on_wait_check, clock=self._steady)
+
+    # ------------------------------------------------------------------------------------
+    def _on_measurement(self, msg: JointState) -> None:
+        ns = stamp_ns(msg.header.stamp)
+        if len(msg.position) < 3:
+            self.get_logger().error('measured_positions needs 3 positions [x, psi, delta]',
+                                    throttle_duration_sec=5.0)
+            return
+        if self._last_ns is not None and ns <= self._last_ns:
+            if ns == self._last_ns and self._have_estimate:
+                self._publish()  # resend of the last sample: idempotent
+            else:
+                self.get_logger().warning('measurement older than the last one; ignored',
+                                          throttle_duration_sec=5.0)
+            return
+        if any(p[0] == ns for p in self._pending):
+            return  # resend of a sample still waiting for its command
+        p = msg.position
+        self._pending.append((ns, (p[0], p[1], p[2]), time.monotonic()))
+        self._process()
+
+    def _on_control(self, msg: JointState) -> None:
+        if len(msg.effort) < 2:
+            self.get_logger().error('control_effort needs effort [C_psi, C_delta, ...]',
+                                    throttle_duration_sec=5.0)
+            return
+        control = (msg.effort[0], msg.effort[1])
+        self._latest_control = control
+        ns = stamp_ns(msg.header.stamp)
+        if self._last_ns is None or ns >= self._last_ns:
+            self._controls[ns] = control
+        if self._pending:
+            self._process()
+
+    def _on_wait_check(self) -> None:
+        if not self._pending:
+            return
+        waited = time.monotonic() - self._pending[0][2]
+        if waited > self.command_wait_timeout:
+            self.get_logger().warning(
+                f'no control_effort for t = {time_from_ns(self._last_ns or 0):.3f} s after '
+                f'{waited:.1f} s; using the latest command',
+                throttle_duration_sec=5.0,
+                throttle_time_source_type=self._steady,
+            )
+            self._process(force=True)
+
+    def _process(self, *, force: bool = False) -> None:
+        """Feed buffered measurements to the observer, in order, as their inputs are known."""
+        while self._pending:
+            ns, y, _ = self._pending[0]
+            if self._last_ns is None:
+                control = self._latest_control  # first sample: only sets the time origin
+            elif self.wait_for_command and not force:
+                found = self._controls.get(self._last_ns)
+                if found is None:
+                    return  # wait for the command of the previous sample
+                control = found
+            else:
+                control = self._controls.get(self._last_ns, self._latest_control)
+            force = False
+            self._pending.popleft()
+            try:
+                estimate = self.observer.update(time_from_ns(ns), y, control)
+            except ValueError as exc:
+                self.get_logger().error(f'measurement rejected: {exc}', throttle_duration_sec=5.0)
+                continue
+            self._last_ns = ns
+            for stale in [s for s in self._controls if s < ns]:
+                del self._controls[stale]
+            self._fill(ns, estimate)
+            self._publish()
+
+    def _fill(self, ns: int, estimate: Estimate) -> None:
+        set_stamp(self._state_msg.header.stamp, ns)
+        set_stamp(self._slope_msg.header.stamp, ns)
+        self._state_msg.position = estimate.state[:3]
+        self._state_msg.velocity = estimate.state[3:]
+        self._slope_msg.position = [estimate.alpha]
+        self._slope_msg.effort = [estimate.adaptation_gain]
+        self._have_estimate = True
+
+    def _publish(self) -> None:
+        self._state_pub.publish(self._state_msg)
+        self._slope_pub.publish(self._slope_msg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the observer node; exit status 2 on a bad configuration."""
+    return run_node(ObserverNode, 'twsbr_observer', argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

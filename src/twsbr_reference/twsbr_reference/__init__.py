@@ -1,0 +1,1 @@
+"""Reference trajectory generator node for the two-wheeled self-balancing robot."""

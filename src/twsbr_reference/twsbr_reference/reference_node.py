@@ -1,0 +1,69 @@
+"""Reference node: ROS adapter around ``twsbr_core.reference.ReferenceGenerator``.
+
+Subscribes ``estimated_slope`` (JointState [alpha], position = [alpha-hat] [rad]) and, for
+each, publishes ``reference`` (trajectory_msgs/JointTrajectory, joint_names [x, psi, delta],
+one point: positions / velocities / accelerations = (x_r [m], psi_ref [rad], delta_r [rad])
+and their first and second time derivatives, time_from_start 0), stamped with the estimate's
+stamp t_k. x_r and delta_r follow the scenario's trapezoidal moves; psi_ref is the
+equilibrium pitch for alpha-hat (``exact``) or eq. (18) (``paper``).
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from twsbr_bringup import topics
+from twsbr_bringup.params import declare, declare_scenario, scenario_from_parameters
+from twsbr_bringup.runtime import DATA_QOS, run_node, set_stamp, stamp_ns
+from twsbr_core.simulation import build_reference
+from twsbr_core.timebase import time_from_ns
+
+
+class ReferenceNode(Node):
+    """Reference generator node (see the module docstring for the topics)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('twsbr_reference', **kwargs)
+        scenario_name = declare_scenario(self)
+        model = declare(self, 'model', '',
+                        "Internal model for psi_ref: physical | paper ('' = scenario).")
+        psi_mode = declare(self, 'psi_reference_mode', '',
+                           "psi_ref from alpha-hat: exact | paper (eq. 18) ('' = scenario).")
+        alpha_limit = declare(self, 'alpha_limit', 0.0,
+                              '|alpha-hat| clamp used for psi_ref [rad] (0 = scenario bound).',
+                              float_range=(0.0, 1.5))
+        self.scenario = scenario_from_parameters(
+            scenario_name, control_model=model, psi_reference=psi_mode, alpha_limit=alpha_limit
+        )
+        self.reference = build_reference(self.scenario)
+        self._msg = JointTrajectory(joint_names=list(topics.COORDINATES))
+        self._point = JointTrajectoryPoint()
+        self._pub = self.create_publisher(JointTrajectory, topics.REFERENCE, DATA_QOS)
+        self.create_subscription(JointState, topics.ESTIMATED_SLOPE, self._on_slope, DATA_QOS)
+
+    def _on_slope(self, msg: JointState) -> None:
+        if len(msg.position) < 1:
+            self.get_logger().error('estimated_slope needs position [alpha-hat]',
+                                    throttle_duration_sec=5.0)
+            return
+        ns = stamp_ns(msg.header.stamp)
+        sample = self.reference.sample(time_from_ns(ns), msg.position[0])
+        positions, rates, accelerations = sample.as_rows()
+        point = self._point
+        point.positions = positions
+        point.velocities = rates
+        point.accelerations = accelerations
+        set_stamp(self._msg.header.stamp, ns)
+        self._msg.points = [point]
+        self._pub.publish(self._msg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the reference node; exit status 2 on a bad configuration."""
+    return run_node(ReferenceNode, 'twsbr_reference', argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,16 @@
+# Defaults of twsbr_sim (sim_node). Overrides: 0 / '' / < 0 (noise_power, seed) = scenario.
+/**:
+  ros__parameters:
+    scenario: paper_scenario_1   # shipped name or YAML path
+    mode: lockstep               # lockstep | realtime
+    rate_hz: 0.0                 # control/sample rate [Hz]
+    plant_model: ''              # physical | paper
+    plant_step: 0.0              # plant RK4 step [s]
+    noise_power: -1.0            # measurement noise power [SI^2 s]; 0 = no noise
+    seed: -1                     # noise RNG seed
+    duration: 0.0                # run length [s]
+    exit_at_end: true
+    command_timeout: 1.0         # lockstep: republish a sample after this long [s, wall]
+    wait_for_graph: true         # wait for observer/reference/controller before step 0
+    wait_for_monitor: false      # also wait for a recorder (twsbr-launch sets true)
+    wheel_joints: [left_wheel_joint, right_wheel_joint]  # realtime command order

@@ -1,0 +1,1 @@
+"""Two-wheeled self-balancing robot plant simulator node."""

@@ -1,0 +1,367 @@
+"""Plant simulator node: the true robot of a scenario (``twsbr_core.plant.PlantSimulator``).
+
+Modes (parameter ``mode``):
+
+``lockstep`` (deterministic, as fast as the CPU allows)
+    For each control sample k at t_k = k T (T = 1 / rate_hz, integer nanoseconds): publish
+    ``/clock`` = t_k, ``ground_truth/state``, ``ground_truth/slope`` and then
+    ``measured_positions`` (all stamped t_k); wait for ``control_effort`` stamped t_k, take
+    its wheel torques (C_L, C_R) [N m], integrate the plant over [t_k, t_{k+1}] and go on
+    with k + 1. Stepping is driven from the command callback (no timers). Before step 0 the
+    node waits until the observer, reference and controller (and, with ``wait_for_monitor``,
+    a recorder) are connected, then a short grace period; if no command arrives within
+    ``command_timeout`` the current sample is published again (downstream is idempotent).
+    This is the per-sample order of :func:`twsbr_core.simulation.simulate`, so the graph
+    reproduces the offline run.
+
+``realtime``
+    A wall-clock timer at the control rate integrates the plant with the last
+    ``wheel_effort_commands`` held (zero-order hold, ros2_control-like) and publishes the
+    measurement and ground truth each tick; no ``/clock``. Stamps are the plant time t_k
+    (seconds since the start of the run).
+
+The run ends at the scenario duration or when |psi| exceeds
+:data:`twsbr_core.simulation.FALL_PITCH` (a fall is logged; the exit status is 0 either way).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty, Float64MultiArray
+
+from twsbr_bringup import topics
+from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_bringup.runtime import CLOCK_QOS, DATA_QOS, LATCHED_QOS, run_node, set_stamp, stamp_ns
+from twsbr_core.simulation import FALL_PITCH, build_plant
+from twsbr_core.timebase import period_ns, time_from_ns
+
+MODES = ('lockstep', 'realtime')
+#: Seconds the graph must stay connected before step 0 is published (lets the matching of
+#: every publisher/subscriber pair finish, which the graph counts do not guarantee).
+BARRIER_GRACE_S = 0.5
+#: Period [s] of the republication of sample 0 while waiting for the recorder.
+PRIMING_PERIOD_S = 0.2
+#: Period [s] of the steady-clock watchdog (start-up barrier, command timeout).
+WATCHDOG_PERIOD_S = 0.05
+
+
+class SimNode(Node):
+    """ROS adapter around :class:`twsbr_core.plant.PlantSimulator`.
+
+    ``done`` completes (with exit status 0) when the run is over and ``exit_at_end`` is true.
+    """
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('twsbr_sim', **kwargs)
+        scenario_name = declare_scenario(self)
+        self.mode = declare(
+            self, 'mode', 'lockstep', 'Timing: lockstep (driven by the commands, /clock) '
+            'or realtime (wall-clock timer at rate_hz, zero-order hold).',
+            constraints='lockstep | realtime',
+        )
+        rate = declare(self, 'rate_hz', 0.0, 'Control/sample rate [Hz] (0 = scenario).',
+                       float_range=positive_range())
+        plant_model = declare(self, 'plant_model', '',
+                              "Model of the simulated robot: physical | paper ('' = scenario).")
+        plant_step = declare(self, 'plant_step', 0.0,
+                             'Plant RK4 step [s] (0 = scenario).', float_range=positive_range())
+        noise_power = declare(
+            self, 'noise_power', -1.0,
+            'Measurement noise power [SI^2 s] on x, psi, delta (< 0 = scenario, 0 = none).',
+            float_range=(-1.0, 1.0e3),
+        )
+        seed = declare(self, 'seed', -1, 'Noise RNG seed (< 0 = scenario).',
+                       int_range=(-1, 2**31 - 1))
+        duration = declare(self, 'duration', 0.0, 'Run length [s] (0 = scenario).',
+                           float_range=positive_range())
+        self.exit_at_end = declare(
+            self, 'exit_at_end', True,
+            'Exit (status 0) at the end of the run or on a fall; false: keep spinning.',
+        )
+        self.command_timeout = declare(
+            self, 'command_timeout', 1.0,
+            'Lockstep: republish the current sample when no command came for this long '
+            '[s, wall clock].', float_range=(0.01, 3600.0),
+        )
+        self.wait_for_monitor = declare(
+            self, 'wait_for_monitor', False,
+            'Lockstep: also wait for a subscriber of ground_truth/state (a recorder) before '
+            'step 0, and count it on every topic of the start-up barrier.',
+        )
+        self.wait_for_graph = declare(
+            self, 'wait_for_graph', True,
+            'Wait before step 0 until observer, reference and controller are connected '
+            '(false: start at once, e.g. to run the simulator alone).',
+        )
+        wheel_joints = declare(
+            self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
+            'Realtime: joint order of wheel_effort_commands data (names with left / right).',
+        )
+        if self.mode not in MODES:
+            raise ValueError(f"parameter 'mode' must be one of {MODES}, got {self.mode!r}")
+        self._left_index, self._right_index = topics.wheel_order(wheel_joints)
+        self.scenario = scenario_from_parameters(
+            scenario_name,
+            duration=duration,
+            control_rate=rate,
+            plant_model=plant_model,
+            plant_step=plant_step,
+            noise_power=noise_power,
+            noise_seed=seed,
+        )
+        self.plant = build_plant(self.scenario)
+        self._step_ns = period_ns(self.scenario.control_rate)
+        self._period = time_from_ns(self._step_ns)
+        # Same sample count as the offline simulator.
+        self.n_samples = int(math.floor(self.scenario.duration / self._period + 1e-9)) + 1
+        self.done: Future = Future()
+        self.k = 0
+        self.fell = False
+        self._running = False
+        self._finished = False
+        self._held = (0.0, 0.0)  # realtime: (C_L, C_R) [N m], zero-order hold
+        self._k_ns = 0
+        self._t = 0.0
+
+        # Messages are allocated once and refilled each sample.
+        self._clock_msg = ClockMsg()
+        self._gt_msg = JointState(name=list(topics.COORDINATES))
+        self._slope_msg = JointState(name=list(topics.SLOPE))
+        self._meas_msg = JointState(name=list(topics.COORDINATES))
+
+        self._gt_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_STATE, DATA_QOS)
+        self._slope_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_SLOPE, DATA_QOS)
+        self._meas_pub = self.create_publisher(JointState, topics.MEASURED_POSITIONS, DATA_QOS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._lockstep = self.mode == 'lockstep'
+        if self._lockstep:
+            self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS)
+            self._effort_sub = self.create_subscription(
+                JointState, topics.CONTROL_EFFORT, self._on_control_effort, DATA_QOS
+            )
+            # With a recorder: hold sample 0 until it reports it saw all of it.
+            self._priming = self.wait_for_monitor
+            self._recorder_ready = not self.wait_for_monitor
+            self._first_command: tuple[float, float] | None = None
+            if self.wait_for_monitor:
+                self._ready_sub = self.create_subscription(
+                    Empty, topics.RECORDER_READY, self._on_recorder_ready, LATCHED_QOS
+                )
+        else:
+            self._priming = False
+            self._cmd_sub = self.create_subscription(
+                Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS, self._on_wheel_command, DATA_QOS
+            )
+        self._tick = None
+        self._ready_since: float | None = None
+        self._last_progress = 0.0
+        # Start-up barrier (both modes) and, in lockstep, the command timeout.
+        self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
+        self._wall_start = 0.0
+        self.get_logger().info(
+            f'{self.scenario.name}: {self.mode}, {self.scenario.control_rate:g} Hz, '
+            f'{self.n_samples} samples ({self.scenario.duration:g} s)'
+        )
+
+    # ------------------------------------------------------------------------------------
+    # Sampling (both modes).
+    def _sample(self) -> None:
+        """Measure at t_k and fill the outgoing messages (consumes one noise draw)."""
+        self._k_ns = self.k * self._step_ns
+        self._t = time_from_ns(self._k_ns)
+        plant = self.plant
+        plant.time = self._t  # exact sample times, as the offline loop does
+        y = plant.measure(self._period)
+        s = plant.state
+        set_stamp(self._clock_msg.clock, self._k_ns)
+        for msg in (self._gt_msg, self._slope_msg, self._meas_msg):
+            set_stamp(msg.header.stamp, self._k_ns)
+        self._gt_msg.position = s[:3]
+        self._gt_msg.velocity = s[3:]
+        self._slope_msg.position = [plant.alpha]
+        self._meas_msg.position = y
+
+    def _publish_sample(self, *, with_clock: bool) -> None:
+        if with_clock:
+            self._clock_pub.publish(self._clock_msg)
+        self._gt_pub.publish(self._gt_msg)
+        self._slope_pub.publish(self._slope_msg)
+        self._meas_pub.publish(self._meas_msg)
+
+    def _fallen(self) -> bool:
+        s = self.plant.state
+        return abs(s[1]) > FALL_PITCH or not all(math.isfinite(v) for v in s)
+
+    def _finish(self, reason: str) -> None:
+        self._running = False
+        self._finished = True
+        wall = time.monotonic() - self._wall_start
+        samples = self.k + 1
+        rate = samples / wall if wall > 0 else math.inf
+        if self.fell:
+            self.get_logger().warning(
+                f'robot fell at t = {self._t:.3f} s (|psi| = {abs(self.plant.state[1]):.3f} rad '
+                f'> {FALL_PITCH} rad); stopping'
+            )
+        self.get_logger().info(
+            f'{reason}: {samples} samples, t = {self._t:.3f} s, wall {wall:.2f} s '
+            f'({rate:.0f} steps/s)'
+        )
+        if self.exit_at_end and not self.done.done():
+            self.done.set_result(0)
+
+    # ------------------------------------------------------------------------------------
+    # Lockstep.
+    def _graph_ready(self) -> bool:
+        """Whether observer, reference, controller (and recorder) are all in the graph."""
+        if not self.wait_for_graph:
+            return True
+        m = 1 if self.wait_for_monitor else 0
+        resolve = self.resolve_topic_name
+        subs = self.count_subscribers
+        pubs = self.count_publishers
+        effort = resolve(topics.CONTROL_EFFORT)
+        # lockstep: the sim's own subscription + the observer (+ recorder)
+        effort_subs = (2 if self._lockstep else 1) + m
+        return (
+            subs(self._meas_pub.topic_name) >= 1 + m
+            and subs(effort) >= effort_subs
+            and pubs(effort) >= 1
+            and subs(resolve(topics.ESTIMATED_STATE)) >= 1 + m
+            and pubs(resolve(topics.ESTIMATED_STATE)) >= 1
+            # reference + controller (+ recorder)
+            and subs(resolve(topics.ESTIMATED_SLOPE)) >= 2 + m
+            and subs(resolve(topics.REFERENCE)) >= 1 + m
+            and pubs(resolve(topics.REFERENCE)) >= 1
+            and subs(self._gt_pub.topic_name) >= m
+            and (self._lockstep or subs(resolve(topics.WHEEL_EFFORT_COMMANDS)) >= 1)
+        )
+
+    def _on_watchdog(self) -> None:
+        now = time.monotonic()
+        if self._finished:
+            self._watchdog.cancel()
+            return
+        if not self._running:
+            if not self._graph_ready():
+                self._ready_since = None
+                self.get_logger().info(
+                    'waiting for observer, reference, controller'
+                    + (' and recorder' if self.wait_for_monitor else ''),
+                    throttle_duration_sec=5.0,
+                    throttle_time_source_type=self._steady,
+                )
+                return
+            if self._ready_since is None:
+                self._ready_since = now
+            if self.wait_for_graph and now - self._ready_since < BARRIER_GRACE_S:
+                return
+            self.get_logger().info(f'graph connected; starting {self.mode}')
+            self._running = True
+            self._wall_start = now
+            self._last_progress = now
+            self._sample()
+            if self._lockstep:
+                self._publish_sample(with_clock=True)
+            else:
+                self._publish_sample(with_clock=False)
+                self._watchdog.cancel()
+                self._tick = self.create_timer(self._period, self._on_tick)
+            return
+        if self._priming:
+            # Sample 0 again until the recorder has seen every topic of it (idempotent
+            # downstream): proves that every link the recorder needs is matched.
+            if now - self._last_progress > PRIMING_PERIOD_S:
+                self._last_progress = now
+                self._publish_sample(with_clock=True)
+            return
+        if now - self._last_progress > self.command_timeout:
+            self.get_logger().warning(
+                f'no control_effort for t = {self._t:.3f} s within {self.command_timeout:g} s; '
+                'republishing the sample',
+                throttle_duration_sec=5.0,
+                throttle_time_source_type=self._steady,
+            )
+            self._last_progress = now
+            self._publish_sample(with_clock=True)
+
+    def _on_control_effort(self, msg: JointState) -> None:
+        if not self._running or stamp_ns(msg.header.stamp) != self._k_ns:
+            return  # before start, after the end, or a stale / duplicate command
+        effort = msg.effort
+        if len(effort) < 4:
+            self.get_logger().error(
+                'control_effort needs effort [C_psi, C_delta, C_L, C_R]',
+                throttle_duration_sec=5.0,
+            )
+            return
+        if self._priming:
+            self._first_command = (effort[2], effort[3])
+            if not self._recorder_ready:
+                return
+            self._priming = False
+        self._step(effort[2], effort[3])
+
+    def _on_recorder_ready(self, msg: Empty) -> None:
+        self._recorder_ready = True
+        if self._priming and self._first_command is not None:
+            self._priming = False
+            self._step(*self._first_command)
+
+    def _step(self, c_left: float, c_right: float) -> None:
+        """Sample k is complete: stop, or integrate under (C_L, C_R) [N m] and publish k + 1."""
+        self._last_progress = time.monotonic()
+        if self._fallen():
+            self.fell = True
+            self._finish('fell')
+            return
+        if self.k + 1 >= self.n_samples:
+            self._finish('end of scenario')
+            return
+        self.plant.advance(time_from_ns((self.k + 1) * self._step_ns) - self._t, c_left, c_right)
+        self.k += 1
+        self._sample()
+        self._publish_sample(with_clock=True)
+
+    # ------------------------------------------------------------------------------------
+    # Realtime.
+    def _on_wheel_command(self, msg: Float64MultiArray) -> None:
+        data: Sequence[float] = msg.data
+        if len(data) != 2 or not all(math.isfinite(v) for v in data):
+            self.get_logger().error(
+                'wheel_effort_commands needs 2 finite torques [N m]', throttle_duration_sec=5.0
+            )
+            return
+        self._held = (data[self._left_index], data[self._right_index])
+
+    def _on_tick(self) -> None:
+        if self._finished:
+            return
+        self.plant.advance(time_from_ns((self.k + 1) * self._step_ns) - self._t, *self._held)
+        self.k += 1
+        self._sample()
+        self._publish_sample(with_clock=False)
+        if self._fallen():
+            self.fell = True
+            self._finish('fell')
+        elif self.k + 1 >= self.n_samples:
+            self._finish('end of scenario')
+        if self._finished and self._tick is not None:
+            self._tick.cancel()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulator node; exit status 0 at the end of the run, 2 on a bad configuration."""
+    return run_node(SimNode, 'twsbr_sim', argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
