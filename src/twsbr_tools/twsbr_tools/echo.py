@@ -1,0 +1,217 @@
+"""``twsbr-echo``: print the messages of a topic, like ``ros2 topic echo``.
+
+::
+
+    twsbr-echo measured_positions                  # YAML documents separated by ---
+    twsbr-echo /clock --once                       # one message, then exit
+    twsbr-echo estimated_state --csv header.stamp.sec,header.stamp.nanosec,position[1]
+    twsbr-echo reference --type trajectory_msgs/msg/JointTrajectory --timeout 5
+
+The message type comes from the graph (the topic's publishers) unless ``--type`` is given;
+until the topic is published, echo waits. The subscription is keep-last 1000 and reliable,
+or best effort / transient local when the publishers are (as ``ros2 topic echo`` adapts).
+
+``--csv FIELDS`` prints one line per message with the selected fields, comma-separated:
+field names joined by ``.``, each optionally indexed with ``[i]`` (``[-1]`` = last), e.g.
+``header.stamp.sec,position[1],points[0].positions[2]``; a field that is a sub-message or an
+array expands to all its values; an index past the end prints an empty value.
+``--csv-header`` first prints a header line: the selected paths, arrays expanded as in the
+first message (``velocity[0],velocity[1],...``).
+
+Exit status: 0 after ``--once`` or Ctrl-C, 1 when ``--timeout`` passed without a message,
+2 on bad arguments (unknown type, bad field path, topic with several types).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+from . import fields, msgtypes
+
+PROG = 'twsbr-echo'
+EXIT_OK = 0
+EXIT_TIMEOUT = 1
+EXIT_USAGE = 2
+
+
+class _Finish(Exception):  # noqa: N818 (an outcome, not an error)
+    """Ends the echo loop with an exit status and an optional message."""
+
+    def __init__(self, status: int, text: str = '') -> None:
+        super().__init__(text)
+        self.status = status
+        self.text = text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description='Print the messages of a ROS 2 topic (YAML, or selected fields as CSV).',
+        epilog='Field syntax for --csv: names joined by ".", each optionally indexed with '
+        '[i] ([-1] = last), comma-separated, e.g. header.stamp.sec,position[1]. A sub-message '
+        'or array expands to all its values; an index past the end prints nothing.',
+    )
+    parser.add_argument('topic', help='topic name (relative names resolve in the namespace)')
+    parser.add_argument('--type', help='message type, e.g. sensor_msgs/msg/JointState '
+                        '(default: from the graph)')
+    parser.add_argument('--once', action='store_true', help='exit after the first message')
+    parser.add_argument('--csv', metavar='FIELDS', help='print these fields comma-separated')
+    parser.add_argument('--csv-header', action='store_true',
+                        help='with --csv: first print a header line of field paths')
+    parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
+                        help='exit with status 1 if no message came within S seconds '
+                        '(default: wait forever)')
+    return parser
+
+
+class Echo(Node):
+    """Subscribes once the type is known; prints each message."""
+
+    def __init__(
+        self,
+        context: Context,
+        topic: str,
+        type_name: str | None,
+        selection: list[tuple[str, tuple[fields.Step, ...]]] | None,
+        once: bool,
+        csv_header: bool,
+    ) -> None:
+        super().__init__('twsbr_echo', context=context, start_parameter_services=False)
+        self.topic = self.resolve_topic_name(topic)
+        self.selection = selection
+        self.once = once
+        self.count = 0
+        self.done: _Finish | None = None
+        self._sub: Any = None
+        self._cls: Any = None
+        self._waiting_since = time.monotonic()
+        self._warned = False
+        self._csv_header = selection is not None and csv_header
+        if type_name is not None:
+            self._cls = msgtypes.import_message_class(type_name)
+            self._try_subscribe()
+
+    def _write(self, text: str) -> None:
+        try:
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        except BrokenPipeError:  # e.g. `twsbr-echo ... | head`: stop quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+            self.done = _Finish(EXIT_OK)
+
+    def poll(self) -> None:
+        """Called between spins until subscribed: look the topic up in the graph."""
+        if self._sub is None and self.done is None:
+            self._try_subscribe()
+
+    def _try_subscribe(self) -> None:
+        types = dict(self.get_topic_names_and_types()).get(self.topic, [])
+        infos = self.get_publishers_info_by_topic(self.topic)
+        if self._cls is None:
+            if len(types) > 1:
+                raise _Finish(EXIT_USAGE, f'{self.topic} has several types {types}; use --type')
+            if not types or not infos:
+                if not self._warned and time.monotonic() - self._waiting_since > 1.0:
+                    self._warned = True
+                    print(f'{PROG}: waiting for {self.topic} to be published...',
+                          file=sys.stderr, flush=True)
+                return
+            self._cls = msgtypes.import_message_class(types[0])
+        qos = msgtypes.subscription_qos([i.qos_profile for i in infos])
+        self._sub = self.create_subscription(self._cls, self.topic, self._on_message, qos)
+
+    def _on_message(self, msg: Any) -> None:
+        if self.done is not None:
+            return
+        if self.selection is not None:
+            try:
+                text = fields.csv_line(msg, self.selection) + '\n'
+                if self._csv_header:  # names from the first message: arrays expanded
+                    self._csv_header = False
+                    text = fields.csv_header(msg, self.selection) + '\n' + text
+            except fields.FieldError as exc:
+                self.done = _Finish(EXIT_USAGE, str(exc))
+                return
+        else:
+            text = fields.to_yaml(msg) + '---\n'
+        self._write(text)
+        self.count += 1
+        if self.once and self.done is None:
+            self.done = _Finish(EXIT_OK)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``twsbr-echo``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(remove_ros_args([PROG, *argv])[1:])
+    try:
+        selection = fields.parse_fields(args.csv) if args.csv is not None else None
+        type_name = msgtypes.normalize_type_name(args.type) if args.type else None
+        if type_name is not None:
+            msgtypes.import_message_class(type_name)
+    except (fields.FieldError, msgtypes.TypeNameError) as exc:
+        print(f'{PROG}: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+
+    interrupted: list[int] = []
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        interrupted.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = Context()
+    node: Echo | None = None
+    status = EXIT_OK
+    try:
+        rclpy.init(args=[PROG, *argv], context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = Echo(context, args.topic, type_name, selection, args.once, args.csv_header)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        start = time.monotonic()
+        while not interrupted and node.done is None and context.ok():
+            node.poll()
+            executor.spin_once(timeout_sec=0.05)
+            if args.timeout > 0 and node.count == 0 and time.monotonic() - start > args.timeout:
+                node.done = _Finish(
+                    EXIT_TIMEOUT, f'no message on {node.topic} within {args.timeout:g} s'
+                )
+        if node.done is not None:
+            status = node.done.status
+            if node.done.text:
+                print(f'{PROG}: {"error: " if status == EXIT_USAGE else ""}{node.done.text}',
+                      file=sys.stderr)
+        executor.shutdown(timeout_sec=1.0)
+    except _Finish as exc:
+        print(f'{PROG}: error: {exc.text}', file=sys.stderr)
+        status = exc.status
+    except msgtypes.TypeNameError as exc:
+        print(f'{PROG}: error: {exc}', file=sys.stderr)
+        status = EXIT_USAGE
+    finally:
+        if node is not None:
+            node.destroy_node()
+        context.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return status
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,615 @@
+"""twsbr_tools: twsbr-record (rosbag2 MCAP / sqlite3), twsbr-echo, twsbr-report.
+
+The recorder tests publish from this process (an rclpy context in the test's own domain) on
+twsbr topics at 1 kHz into a ``twsbr-record`` subprocess, then read the bag back twice,
+independently: with rosbags and with mcap + mcap-ros2-support. The report tests write bags of
+a synthetic series directly (rosbags writer, rclpy serialization), so they need no DDS.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from twsbr_bringup import topics
+from twsbr_bringup.runtime import CLOCK_QOS, DATA_QOS
+from twsbr_core.io import read_timeseries_csv, write_timeseries_csv
+from twsbr_core.metrics import compute_metrics
+from twsbr_core.simulation import COLUMNS
+from twsbr_core.timebase import NS_PER_S, time_from_ns
+from twsbr_tools import fields, msgtypes, report
+from twsbr_tools.bag import SERIES_TOPICS
+
+#: Discovery + start-up budget of a subprocess (see test_infra.PUBSUB_TIMEOUT_S).
+START_TIMEOUT_S = 20.0
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+ACK_TIMEOUT = Duration(seconds=10)
+#: A reliable, volatile writer counts a reader as matched before that reader has matched the
+#: writer; what is published in between never reaches it (measured: the first ~12 ms at
+#: 1 kHz). So publishing starts this long after the match (the simulator's barrier has a
+#: grace period for the same reason).
+MATCH_GRACE_S = 1.0
+
+
+# --------------------------------------------------------------------------------------
+# Helpers.
+def _stamp(msg: Any, ns: int) -> None:
+    msg.sec, msg.nanosec = divmod(ns, NS_PER_S)
+
+
+class Graph:
+    """An rclpy context in the test's domain (``ros_env``), with publishers on it."""
+
+    def __init__(self, env: dict[str, str], pubs: dict[str, type] | None = None) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
+        self.node = Node('tools_test', context=self.context)
+        self.pubs = {
+            topic: self.node.create_publisher(
+                cls, topic, CLOCK_QOS if topic == topics.CLOCK else DATA_QOS
+            )
+            for topic, cls in (pubs or {}).items()
+        }
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out waiting for {what}')
+            time.sleep(0.05)
+
+    def wait_subscribed(self, timeout: float = START_TIMEOUT_S) -> None:
+        """Until every publisher has matched a subscriber, plus :data:`MATCH_GRACE_S`."""
+        self.wait_for(lambda: all(p.get_subscription_count() >= 1 for p in self.pubs.values()),
+                      timeout, 'the subscriber to match')
+        time.sleep(MATCH_GRACE_S)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+@pytest.fixture
+def graph_factory(ros_env: dict[str, str]) -> Iterator[Callable[..., Graph]]:
+    made: list[Graph] = []
+
+    def make(pubs: dict[str, type] | None = None) -> Graph:
+        made.append(Graph(ros_env, pubs))
+        return made[-1]
+
+    yield make
+    for g in made:
+        g.close()
+
+
+def message_for(topic: str, k: int) -> Any:
+    """Message number ``k`` on ``topic``: stamp k ms, values that encode k."""
+    ns = k * 1_000_000
+    if topic == topics.CLOCK:
+        msg = Clock()
+        _stamp(msg.clock, ns)
+        return msg
+    if topic == topics.WHEEL_EFFORT_COMMANDS:
+        return Float64MultiArray(data=[float(k), -float(k)])
+    msg = JointState()
+    _stamp(msg.header.stamp, ns)
+    msg.name = ['x', 'psi', 'delta']
+    msg.position = [float(k), 0.5 * k, -1.0]
+    msg.velocity = [0.25 * k, 0.0, 1.0]
+    msg.effort = []  # empty last float64[]: the Fast CDR padding case
+    return msg
+
+
+def publish(graph: Graph, n: int, rate_hz: float = 1000.0, start: int = 0,
+            stop: threading.Event | None = None) -> int:
+    """Publish messages start.. on every publisher at ``rate_hz``; returns how many per topic."""
+    t0 = time.perf_counter()
+    k = start
+    while (stop is None and k < start + n) or (stop is not None and not stop.is_set()):
+        for topic, pub in graph.pubs.items():
+            pub.publish(message_for(topic, k))
+        k += 1
+        target = t0 + (k - start) / rate_hz
+        while time.perf_counter() < target:
+            pass
+    return k - start
+
+
+def start_recorder(env: dict[str, str], *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, '-m', 'twsbr_tools.record', *args],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+
+
+def stop_recorder(proc: subprocess.Popen[str], sig: int = signal.SIGINT) -> tuple[int, str]:
+    proc.send_signal(sig)
+    try:
+        _out, err = proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _out, err = proc.communicate()
+        raise AssertionError(f'recorder did not stop on signal {sig}: {err[-2000:]}') from None
+    return proc.returncode, err
+
+
+def rosbags_counts(bag: Path) -> tuple[dict[str, int], dict[str, list[bytes]], Any]:
+    """Per-topic message counts and raw messages read with rosbags (and its connections)."""
+    counts: dict[str, int] = {}
+    raw: dict[str, list[bytes]] = {}
+    with Reader(bag) as reader:
+        for conn, _ts, data in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            raw.setdefault(conn.topic, []).append(bytes(data))
+        conns = list(reader.connections)
+    return counts, raw, conns
+
+
+def mcap_decoded(mcap_file: Path) -> dict[str, list[Any]]:
+    """Per-topic decoded messages read with mcap + mcap-ros2-support (schemas from the file)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict[str, list[Any]] = {}
+    with mcap_file.open('rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages():
+            out.setdefault(channel.topic, []).append(decoded)
+    return out
+
+
+def summary_written(stderr: str) -> dict[str, int]:
+    """topic -> written, parsed from the recorder's exit summary."""
+    out = {}
+    for line in stderr.splitlines():
+        parts = line.split()
+        if len(parts) >= 4 and parts[0].startswith('/') and parts[-1].isdigit():
+            out[parts[0]] = int(parts[-1])
+    return out
+
+
+# Synthetic series and bags ------------------------------------------------------------
+def synthetic_series(seconds: float = 8.0, rate_hz: float = 200.0) -> dict[str, np.ndarray]:
+    """A smooth run with every column filled (s_2 NaN as with the coupled law)."""
+    step = round(NS_PER_S / rate_hz)
+    ns = np.arange(int(round(seconds * rate_hz)) + 1, dtype=np.int64) * step
+    t = np.array([time_from_ns(int(v)) for v in ns])
+    s: dict[str, np.ndarray] = {'t': t}
+    for i, name in enumerate(COLUMNS[1:], start=1):
+        s[name] = 0.01 * i * np.sin(0.3 * i * t) + 0.001 * i
+    s['alpha'] = np.where(t >= 6.0, 0.1, 0.0)
+    s['alpha_hat'] = s['alpha'] + 0.01 * np.exp(-4 * np.maximum(t - 6.0, 0)) * (t >= 6.0)
+    s['x_r'] = 0.1 * t
+    s['x'] = s['x_r'] + 0.02 * np.sin(t)
+    s['s_2'] = np.full_like(t, np.nan)
+    return s
+
+
+def series_messages(series: dict[str, np.ndarray], k: int) -> dict[str, Any]:
+    """The twsbr topic messages of row ``k`` (the inverse of the launcher's monitor)."""
+    v = {name: float(series[name][k]) for name in COLUMNS}
+    ns = round(v['t'] * NS_PER_S)
+
+    def js(position: list[float], velocity: list[float] = (), effort: list[float] = ()) -> Any:
+        msg = JointState(position=list(position), velocity=list(velocity), effort=list(effort))
+        _stamp(msg.header.stamp, ns)
+        return msg
+
+    ref = JointTrajectory(points=[JointTrajectoryPoint(
+        positions=[v['x_r'], v['psi_ref'], v['delta_r']],
+        velocities=[v['x_r_dot'], 0.0, v['delta_r_dot']],
+        accelerations=[v['x_r_ddot'], 0.0, v['delta_r_ddot']],
+    )])
+    _stamp(ref.header.stamp, ns)
+    return {
+        topics.GROUND_TRUTH_STATE: js([v['x'], v['psi'], v['delta']],
+                                      [v['x_dot'], v['psi_dot'], v['delta_dot']]),
+        topics.GROUND_TRUTH_SLOPE: js([v['alpha']]),
+        topics.MEASURED_POSITIONS: js([v['y_x'], v['y_psi'], v['y_delta']]),
+        topics.ESTIMATED_STATE: js([v['x_hat'], v['psi_hat'], v['delta_hat']],
+                                   [v['x_dot_hat'], v['psi_dot_hat'], v['delta_dot_hat']]),
+        topics.ESTIMATED_SLOPE: js([v['alpha_hat']], effort=[v['P']]),
+        topics.REFERENCE: ref,
+        topics.CONTROL_EFFORT: js([], effort=[v['c_psi'], v['c_delta'], v['c_left'],
+                                              v['c_right']]),
+        topics.SLIDING_VARIABLES: js([v['s_0'], v['s_1'], v['s_2']]),
+    }
+
+
+def write_series_bag(path: Path, series: dict[str, np.ndarray], *, ground_truth: bool = True,
+                     storage: str = 'mcap') -> Path:
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    writer = Writer(path, version=9, storage_plugin=plugin)
+    writer.open()
+    conns = {}
+    for rel, (type_name, _first, _extract) in SERIES_TOPICS.items():
+        if not ground_truth and rel in (topics.GROUND_TRUTH_STATE, topics.GROUND_TRUTH_SLOPE):
+            continue
+        msgdef, rihs01 = msgtypes.message_definition(type_name)
+        conns[rel] = writer.add_connection('/' + rel, type_name, msgdef=msgdef, rihs01=rihs01)
+    for k in range(len(series['t'])):
+        ts = round(series['t'][k] * NS_PER_S) + 1_700_000_000 * NS_PER_S
+        for rel, msg in series_messages(series, k).items():
+            if rel in conns:
+                writer.write(conns[rel], ts, serialize_message(msg))
+    writer.close()
+    return path
+
+
+def assert_metrics_equal(got: dict[str, Any], want: dict[str, Any]) -> None:
+    keys = [k for k in want if k != 'wall_seconds']
+    for key in keys:
+        a, b = got[key], want[key]
+        if isinstance(b, dict):
+            assert a.keys() == b.keys(), key
+            for sub in b:
+                assert (a[sub] is None) == (b[sub] is None), (key, sub)
+                if b[sub] is not None:
+                    assert math.isclose(a[sub], b[sub], rel_tol=1e-12, abs_tol=1e-15), (key, sub)
+        elif isinstance(b, float):
+            assert a is not None and math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15), key
+        else:
+            assert a == b, key
+
+
+# --------------------------------------------------------------------------------------
+# twsbr-record.
+@pytest.mark.ros
+def test_record_mcap_counts_hashes_and_two_readers(ros_env, graph_factory, tmp_path) -> None:
+    n = 1000
+    rec_topics = {topics.MEASURED_POSITIONS: JointState, topics.GROUND_TRUTH_STATE: JointState,
+                  topics.WHEEL_EFFORT_COMMANDS: Float64MultiArray, topics.CLOCK: Clock}
+    bag = tmp_path / 'bag'
+    assert (Path(sys.executable).parent / 'twsbr-record').exists()
+    proc = start_recorder(ros_env, '-o', str(bag))  # default: the twsbr topics, MCAP
+    graph = graph_factory(rec_topics)
+    try:
+        graph.wait_subscribed()
+        t0 = time.perf_counter()
+        assert publish(graph, n) == n
+        rate = n / (time.perf_counter() - t0)
+        for pub in graph.pubs.values():
+            assert pub.wait_for_all_acked(ACK_TIMEOUT)
+    finally:
+        code, err = stop_recorder(proc)
+    assert rate > 800, f'publisher too slow for a 1 kHz test: {rate:.0f} Hz'
+    assert code == 0, err[-3000:]
+    names = {'/' + t.lstrip('/') for t in rec_topics}
+    written = {t: c for t, c in summary_written(err).items() if c}
+    assert written == dict.fromkeys(names, n), err
+
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
+    assert meta['message_count'] == n * len(names)
+    for entry in meta['topics_with_message_count']:
+        tm = entry['topic_metadata']
+        assert entry['message_count'] == n
+        assert tm['type_description_hash'] == msgtypes.installed_type_hash(tm['type'])
+        assert tm['offered_qos_profiles'][0]['reliability'] == 'reliable'
+
+    counts, raw, conns = rosbags_counts(bag)
+    assert counts == dict.fromkeys(names, n)
+    types = {c.topic: c.msgtype for c in conns}
+    assert types['/measured_positions'] == JOINT_STATE
+    assert types['/clock'] == 'rosgraph_msgs/msg/Clock'
+    assert types['/wheel_effort_commands'] == 'std_msgs/msg/Float64MultiArray'
+    for c in conns:
+        # What Jazzy writes: the hash rosidl generated, = what rosbags computes.
+        assert c.digest == msgtypes.installed_type_hash(c.msgtype)
+        assert c.digest == msgtypes.typestore().hash_rihs01(c.msgtype)
+    first = deserialize_message(raw['/measured_positions'][0], JointState)
+    assert list(first.position) == [0.0, 0.0, -1.0] and list(first.effort) == []
+    last = deserialize_message(raw['/ground_truth/state'][-1], JointState)
+    assert last.header.stamp.sec == 0 and last.header.stamp.nanosec == (n - 1) * 1_000_000
+
+    decoded = mcap_decoded(bag / 'bag.mcap')  # decoded from the schemas in the file alone
+    assert {t: len(m) for t, m in decoded.items()} == dict.fromkeys(names, n)
+    ks = [round(m.position[0]) for m in decoded['/measured_positions']]
+    assert ks == list(range(n))
+    assert list(decoded['/wheel_effort_commands'][7].data) == [7.0, -7.0]
+    assert decoded['/clock'][-1].clock.nanosec == (n - 1) * 1_000_000
+
+
+@pytest.mark.ros
+def test_record_sigterm_mid_run_leaves_readable_bag(ros_env, graph_factory, tmp_path) -> None:
+    bag = tmp_path / 'bag'
+    proc = start_recorder(ros_env, '-o', str(bag), '--topics', topics.MEASURED_POSITIONS,
+                          topics.ESTIMATED_STATE)
+    graph = graph_factory({topics.MEASURED_POSITIONS: JointState,
+                           topics.ESTIMATED_STATE: JointState})
+    stop = threading.Event()
+    sent: list[int] = []
+    try:
+        graph.wait_subscribed()
+        publisher = threading.Thread(target=lambda: sent.append(publish(graph, 0, stop=stop)))
+        publisher.start()
+        time.sleep(0.8)
+        code, err = stop_recorder(proc, signal.SIGTERM)  # while messages are still flowing
+    finally:
+        stop.set()
+        if 'publisher' in locals():
+            publisher.join()
+    assert code == 0, err[-3000:]
+    written = {t: c for t, c in summary_written(err).items() if c}
+    counts, raw, _conns = rosbags_counts(bag)
+    assert counts == written and min(counts.values()) > 300
+    decoded = mcap_decoded(bag / 'bag.mcap')
+    assert {t: len(m) for t, m in decoded.items()} == counts
+    for topic in counts:
+        ks = [round(m.position[0]) for m in decoded[topic]]
+        assert ks == list(range(ks[0], ks[0] + len(ks))), f'{topic}: a gap (lost messages)'
+    assert sent and sent[0] >= max(counts.values())
+
+
+@pytest.mark.ros
+def test_record_all_topics_sqlite3_storage(ros_env, graph_factory, tmp_path) -> None:
+    bag = tmp_path / 'bag'
+    proc = start_recorder(ros_env, '-o', str(bag), '--storage', 'sqlite3', '--all',
+                          '--scan-period', '0.2')
+    graph = graph_factory({topics.CONTROL_EFFORT: JointState})
+    try:
+        graph.wait_subscribed()
+        publish(graph, 200)
+        assert graph.pubs[topics.CONTROL_EFFORT].wait_for_all_acked(ACK_TIMEOUT)
+    finally:
+        code, err = stop_recorder(proc)
+    assert code == 0, err[-3000:]
+    assert (bag / 'bag.db3').is_file()
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['storage_identifier'] == 'sqlite3' and meta['version'] == 9
+    counts, raw, conns = rosbags_counts(bag)
+    assert counts.pop('/control_effort') == 200
+    assert set(counts) <= {'/rosout', '/parameter_events'}  # --all: whatever else had data
+    for c in conns:
+        assert c.digest == msgtypes.installed_type_hash(c.msgtype)
+    assert deserialize_message(raw['/control_effort'][199], JointState).position[0] == 199.0
+
+
+def test_type_outside_rosbags_store_gets_definition_and_hash() -> None:
+    # nav_msgs/msg/Goals is installed but not in rosbags' Jazzy store: built from the .msg.
+    assert 'nav_msgs/msg/Goals' not in msgtypes.typestore().fielddefs
+    msgdef, rihs01 = msgtypes.message_definition('nav_msgs/msg/Goals')
+    assert rihs01 == msgtypes.installed_type_hash('nav_msgs/msg/Goals')
+    assert 'MSG: geometry_msgs/PoseStamped' in msgdef
+
+
+def test_record_refuses_existing_output(tmp_path) -> None:
+    from twsbr_tools import record
+
+    assert record.main(['-o', str(tmp_path)]) == record.EXIT_USAGE
+
+
+# --------------------------------------------------------------------------------------
+# twsbr-echo.
+@pytest.mark.ros
+def test_echo_once_yaml_and_csv(ros_env, graph_factory) -> None:
+    graph = graph_factory({topics.MEASURED_POSITIONS: JointState})
+    stop = threading.Event()
+    publisher = threading.Thread(target=publish, args=(graph, 0, 100.0), kwargs={'stop': stop})
+    publisher.start()
+    try:
+        cmd = [sys.executable, '-m', 'twsbr_tools.echo', 'measured_positions', '--once',
+               '--timeout', str(START_TIMEOUT_S)]
+        proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=40)
+        assert proc.returncode == 0, proc.stderr
+        doc = yaml.safe_load(proc.stdout.split('\n---')[0])
+        assert doc['name'] == ['x', 'psi', 'delta'] and doc['effort'] == []
+        assert doc['position'][1] == 0.5 * doc['position'][0]
+        assert proc.stdout.rstrip().endswith('---')
+
+        cmd = [sys.executable, '-m', 'twsbr_tools.echo', '/measured_positions', '--once',
+               '--type', JOINT_STATE, '--csv', 'header.stamp.nanosec,position[1],velocity',
+               '--csv-header', '--timeout', str(START_TIMEOUT_S)]
+        proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=40)
+        assert proc.returncode == 0, proc.stderr
+        header, line = proc.stdout.strip().splitlines()
+        assert header == 'header.stamp.nanosec,position[1],velocity[0],velocity[1],velocity[2]'
+        nanosec, pos1, v0, v1, v2 = line.split(',')
+        k = int(nanosec) // 1_000_000
+        assert float(pos1) == 0.5 * k and float(v0) == 0.25 * k and (v1, v2) == ('0.0', '1.0')
+    finally:
+        stop.set()
+        publisher.join()
+
+
+def test_field_paths() -> None:
+    msg = message_for(topics.ESTIMATED_STATE, 3)
+    sel = fields.parse_fields('header.stamp.nanosec, position[-1],effort[0],name')
+    assert fields.csv_line(msg, sel) == '3000000,-1.0,,x,psi,delta'
+    assert fields.csv_header(msg, sel) == 'header.stamp.nanosec,position[-1],effort[0],' \
+        'name[0],name[1],name[2]'
+    with pytest.raises(fields.FieldError, match="no field 'bogus'"):
+        fields.csv_line(msg, fields.parse_fields('header.bogus'))
+    with pytest.raises(fields.FieldError, match='bad field path'):
+        fields.parse_fields('position[x]')
+    assert yaml.safe_load(fields.to_yaml(msg))['header']['stamp'] == {'sec': 0,
+                                                                     'nanosec': 3000000}
+
+
+# --------------------------------------------------------------------------------------
+# twsbr-report.
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_report_from_bag_matches_compute_metrics(tmp_path, storage) -> None:
+    series = synthetic_series()
+    bag = write_series_bag(tmp_path / 'bag', series, storage=storage)
+    out = tmp_path / 'report'
+    assert report.main([str(bag), '--out', str(out)]) == 0
+    want = compute_metrics(series)
+    assert want['x_max_abs_error_m'] is not None and want['alpha_settle_s'] is not None
+    got = json.loads((out / 'metrics.json').read_text())
+    assert_metrics_equal(got, want)
+    assert got['samples'] == len(series['t'])
+    back = read_timeseries_csv(out / 'timeseries.csv')
+    assert list(back) == list(COLUMNS)
+    for name in COLUMNS:
+        np.testing.assert_array_equal(back[name], series[name], err_msg=name)
+    pngs = sorted(p.name for p in (out / 'figures').glob('*.png'))
+    assert 'fig_x.png' in pngs and 'fig_alpha.png' in pngs and len(pngs) == 10
+    page = (out / 'report.html').read_text()
+    assert page.count('src="data:image/png;base64,') == len(pngs)
+    assert '/ground_truth/state' in page and 'x_max_abs_error_m' in page
+    assert 'Panels left out' not in page
+
+
+def test_report_without_ground_truth_skips_panels(tmp_path) -> None:
+    series = synthetic_series()
+    bag = write_series_bag(tmp_path / 'bag', series, ground_truth=False)
+    out = tmp_path / 'report'
+    assert report.main([str(bag), '--out', str(out)]) == 0
+    got = json.loads((out / 'metrics.json').read_text())
+    assert got['x_max_abs_error_m'] is None and got['velocity_rmse']['x_dot'] is None
+    assert got['alpha_final_abs_error_rad'] is None
+    assert got['torque_max_abs_Nm']['c_psi'] == compute_metrics(series)['torque_max_abs_Nm'][
+        'c_psi']
+    assert got['samples'] == len(series['t'])  # rows from the measurements
+    pngs = {p.stem for p in (out / 'figures').glob('*.png')}
+    assert {'fig_x', 'fig_psi', 'fig_torques'} <= pngs  # measured x / psi instead of truth
+    assert not {'fig_x_dot', 'fig_alpha'} & pngs
+    page = (out / 'report.html').read_text()
+    assert 'Panels left out' in page and 'fig_x_dot' in page
+    assert 'needs ground truth (ground_truth/state)' in page
+    assert 'ground_truth/slope' in page
+
+
+def test_report_from_run_dir(tmp_path) -> None:
+    series = synthetic_series()
+    run = tmp_path / 'run'
+    write_timeseries_csv(run / 'timeseries.csv', series)
+    (run / 'metrics.json').write_text(json.dumps({'scenario': 'synthetic', 'mode': 'offline'}))
+    out = tmp_path / 'report'
+    assert report.main([str(run), '--out', str(out)]) == 0
+    got = json.loads((out / 'metrics.json').read_text())
+    assert_metrics_equal(got, compute_metrics(series))
+    assert got['scenario'] == 'synthetic'
+    assert 'run directory' in (out / 'report.html').read_text()
+
+
+def test_report_truncated_bag_exit_2_nothing_written(tmp_path) -> None:
+    bag = write_series_bag(tmp_path / 'bag', synthetic_series(3.0))
+    mcap_file = bag / 'bag.mcap'
+    data = mcap_file.read_bytes()
+    mcap_file.write_bytes(data[: len(data) // 2])
+    out = tmp_path / 'report'
+    cmd = [str(Path(sys.executable).parent / 'twsbr-report'), str(bag), '--out', str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('twsbr-report: error: cannot read bag')
+    assert 'truncated or corrupt' in lines[0]
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith('.')] == []
+
+    out.mkdir()
+    (out / 'keep.txt').write_text('old')
+    assert report.main([str(mcap_file), '--out', str(out)]) == 2  # a bare, truncated .mcap
+    assert [p.name for p in out.iterdir()] == ['keep.txt']
+
+    (bag / 'metadata.yaml').unlink()  # a recording that was never closed
+    assert report.main([str(bag), '--out', str(out)]) == 2
+
+
+# --------------------------------------------------------------------------------------
+# A lockstep run of the four nodes, recorded by twsbr-record.
+LOCKSTEP_S = 6.0
+
+
+@pytest.mark.ros
+def test_report_of_recorded_lockstep_run_matches_offline(ros_env, graph_factory,
+                                                         tmp_path) -> None:
+    """The graph's nodes as twsbr-launch starts them, with twsbr-record as the recorder the
+    simulator waits for (``wait_for_monitor``: it holds sample 0 until the recorder's
+    ``--ready-topic`` message); the report of the bag matches the offline metrics of the
+    same scenario (as test_graph does for the launcher's own monitor)."""
+    from twsbr_bringup import launch
+    from twsbr_core.metrics import result_metrics
+    from twsbr_core.scenario import load_scenario
+    from twsbr_core.simulation import simulate
+
+    bag = tmp_path / 'bag'
+    rec = start_recorder(ros_env, '-o', str(bag), '--ready-topic', topics.RECORDER_READY)
+    watcher = graph_factory()
+    nodes: dict[str, subprocess.Popen[bytes]] = {}
+    logs: dict[str, Any] = {}
+    try:
+        watcher.wait_for(lambda: watcher.node.count_subscribers('/ground_truth/state') >= 1,
+                         START_TIMEOUT_S, 'the recorder')
+        args = launch.build_parser().parse_args(
+            ['--scenario', 'paper_scenario_1', '--duration', str(LOCKSTEP_S), '--out', 'unused'])
+        logs.update({name: (tmp_path / f'{name}.log').open('wb') for name, _ in launch.NODES})
+        for name, cmd in launch.node_commands(args).items():
+            nodes[name] = subprocess.Popen(cmd, env=ros_env, stdout=logs[name],
+                                           stderr=subprocess.STDOUT)
+        try:
+            nodes['sim'].wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            raise AssertionError('the lockstep run did not finish in 60 s: '
+                                 + (tmp_path / 'sim.log').read_text()[-2000:]) from None
+        assert nodes['sim'].returncode == 0, (tmp_path / 'sim.log').read_text()[-3000:]
+    finally:
+        for proc in nodes.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in nodes.values():
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        code, err = stop_recorder(rec)
+        for log in logs.values():
+            log.close()
+    assert code == 0, err[-3000:]
+
+    out = tmp_path / 'report'
+    assert report.main([str(bag), '--out', str(out)]) == 0
+    offline = simulate(load_scenario('paper_scenario_1').with_overrides(duration=LOCKSTEP_S))
+    want = result_metrics(offline)
+    got = json.loads((out / 'metrics.json').read_text())
+    assert got['samples'] == len(offline.data)  # every sample recorded
+    assert got['fell'] is want['fell'] is False
+    for key, value in _flat(want).items():
+        if key == 'wall_seconds':
+            continue
+        other = _flat(got)[key]
+        assert (other is None) == (value is None), key
+        if isinstance(value, float):
+            assert abs(other - value) <= 1e-6, (key, other, value)
+    series = read_timeseries_csv(out / 'timeseries.csv')
+    for name in COLUMNS:
+        if name == 's_2':
+            continue
+        a, b = offline.column(name), series[name]
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        assert np.nanmax(np.abs(a - b), initial=0.0) <= 1e-6, name
+
+
+def _flat(metrics: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f'{prefix}{key}.'))
+        else:
+            out[prefix + key] = value
+    return out
