@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import json
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -82,11 +84,29 @@ _GT, _SLOPE, _MEAS, _EST, _EST_SLOPE, _REF, _EFFORT, _SLIDING = (1 << i for i in
 ALL_TOPICS = (1 << 8) - 1
 
 
-class Monitor(Node):
-    """Records every topic of the graph into rows keyed by stamp (integer ns)."""
+#: twsbr-record's handshake topic when the launcher records a bag; the monitor relays it.
+BAG_READY = 'recorder_ready/bag'
 
-    def __init__(self, context: Context) -> None:
+
+def record_command(out: Path) -> list[str]:
+    """The ``twsbr-record`` process that writes ``out/bag`` (MCAP) during a launch."""
+    return [sys.executable, '-m', 'twsbr_tools.record', '-o', str(out / 'bag'),
+            '--ready-topic', BAG_READY]
+
+
+class Monitor(Node):
+    """Records every topic of the graph into rows keyed by stamp (integer ns).
+
+    With ``wait_for_bag`` it signals ``recorder_ready`` only once the bag recorder has also
+    seen all of sample 0, so neither misses the start.
+    """
+
+    def __init__(self, context: Context, wait_for_bag: bool = False) -> None:
         super().__init__('twsbr_monitor', context=context)
+        self._own_ready = False
+        self._bag_ready = not wait_for_bag
+        if wait_for_bag:
+            self.create_subscription(Empty, BAG_READY, self._on_bag_ready, LATCHED_QOS)
         self.rows: dict[int, list[float]] = {}
         self.masks: dict[int, int] = {}
         self.first_wall: float | None = None
@@ -116,10 +136,19 @@ class Monitor(Node):
             self.masks[ns] = 0
         mask = self.masks[ns] | bit
         self.masks[ns] = mask
-        if ns == 0 and mask == ALL_TOPICS and not self._ready_sent:
+        if ns == 0 and mask == ALL_TOPICS and not self._own_ready:
+            self._own_ready = True
+            self._maybe_ready()
+        return row
+
+    def _on_bag_ready(self, msg: Empty) -> None:
+        self._bag_ready = True
+        self._maybe_ready()
+
+    def _maybe_ready(self) -> None:
+        if self._own_ready and self._bag_ready and not self._ready_sent:
             self._ready_sent = True
             self._ready_pub.publish(Empty())
-        return row
 
     def _put(self, row: list[float], first: str, values: Sequence[float]) -> None:
         i = _INDEX[first]
@@ -225,7 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--plant', choices=('physical', 'paper'),
                         help='plant and internal model override')
     parser.add_argument('--rate', type=float, help='control/sample rate [Hz]')
-    parser.add_argument('--record', action='store_true', help='record a bag (not implemented)')
+    parser.add_argument('--record', action='store_true',
+                        help='also record a rosbag2 bag (MCAP) into OUT/bag with twsbr-record')
     parser.add_argument('--no-figures', action='store_true', help='skip DIR/figures/*.png')
     parser.add_argument('--timeout', type=float, default=0.0,
                         help='abort after this many wall seconds (0 = none)')
@@ -261,8 +291,9 @@ def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-launch``; returns the exit status."""
     args = build_parser().parse_args(argv)
-    if args.record:
-        print('twsbr-launch: --record is not implemented yet; ignored', file=sys.stderr)
+    if args.record and importlib.util.find_spec('twsbr_tools') is None:
+        print('twsbr-launch: --record needs the twsbr_tools package', file=sys.stderr)
+        return EXIT_CONFIG
     try:
         scenario = scenario_from_parameters(
             args.scenario,
@@ -277,13 +308,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_CONFIG
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    if args.record and (out / 'bag').exists():
+        shutil.rmtree(out / 'bag')  # a new run replaces the old bag, like the other outputs
     env = default_ros_env()
 
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    monitor = Monitor(context)
+    monitor = Monitor(context, wait_for_bag=args.record)
     executor = make_executor(context)
     executor.add_node(monitor)
     stopped = Future()
@@ -296,7 +329,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     procs: dict[str, subprocess.Popen[bytes]] = {}
     status = 0
     wall_start = time.monotonic()
+    recorder: dict[str, subprocess.Popen[bytes]] = {}
     try:
+        if args.record:
+            recorder['record'] = subprocess.Popen(
+                record_command(out), env=env, start_new_session=True
+            )
         for name, cmd in node_commands(args).items():
             procs[name] = subprocess.Popen(cmd, env=env, start_new_session=True)
         while True:
@@ -310,7 +348,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(f'twsbr-launch: sim exited with status {sim_code}', file=sys.stderr)
                     status = EXIT_NODE_FAILED
                 break
-            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            everyone = {**procs, **recorder}
+            dead = {n: p.returncode for n, p in everyone.items() if p.poll() is not None}
             if dead:
                 print(f'twsbr-launch: node(s) exited early: {dead}', file=sys.stderr)
                 status = EXIT_NODE_FAILED
@@ -326,12 +365,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time.sleep(0.01)
     finally:
         _stop_children(procs)
+        _stop_children(recorder)  # last: it closes the bag after the nodes have stopped
         stopped.set_result(None)
         spinner.join(timeout=5.0)
         context.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
-    for name, p in procs.items():
+    for name, p in {**procs, **recorder}.items():
         if p.returncode not in (0, None) and status == 0:
             print(f'twsbr-launch: {name} exited with status {p.returncode}', file=sys.stderr)
             status = EXIT_NODE_FAILED
