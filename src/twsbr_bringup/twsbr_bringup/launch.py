@@ -230,7 +230,7 @@ def node_commands(args: argparse.Namespace) -> dict[str, list[str]]:
         per_node['sim'] += _param('duration', float(args.duration))
     if args.rate is not None:
         per_node['sim'] += _param('rate_hz', float(args.rate))
-    if args.plant is not None:  # as Scenario.with_overrides(plant=): plant and internal model
+    if args.plant in ('physical', 'paper'):  # as Scenario.with_overrides(plant=)
         per_node['sim'] += _param('plant_model', args.plant)
         for name in ('observer', 'reference', 'controller'):
             per_node[name] += _param('model', args.plant)
@@ -251,8 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     parser.add_argument('--duration', type=float, help='run length [s] (default: scenario)')
     parser.add_argument('--law', choices=LAWS, help='control law override')
-    parser.add_argument('--plant', choices=('physical', 'paper'),
-                        help='plant and internal model override')
+    parser.add_argument('--plant', choices=('physical', 'paper', 'mujoco'),
+                        help='plant and internal model override; mujoco: the MuJoCo plant '
+                        'behind the ros2_control adapter (internal model from the scenario)')
     parser.add_argument('--rate', type=float, help='control/sample rate [Hz]')
     parser.add_argument('--record', action='store_true',
                         help='also record a rosbag2 bag (MCAP) into OUT/bag with twsbr-record')
@@ -273,6 +274,20 @@ class _Stop:
         self.signum = signum
 
 
+def _model_plant(plant: str | None) -> str:
+    """The model-plant override ('' = scenario; the MuJoCo plant keeps the scenario's model)."""
+    return plant if plant in ('physical', 'paper') else ''
+
+
+def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
+    """Node processes of the chosen plant: the model simulator, or MuJoCo + adapter."""
+    if args.plant == 'mujoco':
+        from twsbr_mujoco.graph import node_commands_from_args  # optional package
+
+        return node_commands_from_args(args)
+    return node_commands(args)
+
+
 def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
     """SIGINT every live child; SIGTERM then SIGKILL the ones that do not exit in time."""
     for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT_S), (signal.SIGTERM, SIGTERM_TIMEOUT_S),
@@ -291,6 +306,9 @@ def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-launch``; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if args.plant == 'mujoco' and importlib.util.find_spec('twsbr_mujoco') is None:
+        print('twsbr-launch: --plant mujoco needs the twsbr_mujoco package', file=sys.stderr)
+        return EXIT_CONFIG
     if args.record and importlib.util.find_spec('twsbr_tools') is None:
         print('twsbr-launch: --record needs the twsbr_tools package', file=sys.stderr)
         return EXIT_CONFIG
@@ -300,8 +318,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             duration=args.duration or 0.0,
             control_rate=args.rate or 0.0,
             law=args.law or '',
-            plant_model=args.plant or '',
-            control_model=args.plant or '',
+            plant_model=_model_plant(args.plant),
+            control_model=_model_plant(args.plant),
         )
     except (ConfigError, ValueError) as exc:
         print(f'twsbr-launch: {exc}', file=sys.stderr)
@@ -335,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder['record'] = subprocess.Popen(
                 record_command(out), env=env, start_new_session=True
             )
-        for name, cmd in node_commands(args).items():
+        for name, cmd in graph_commands(args).items():
             procs[name] = subprocess.Popen(cmd, env=env, start_new_session=True)
         while True:
             if stop.signum is not None:

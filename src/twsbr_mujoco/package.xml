@@ -1,0 +1,30 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>twsbr_mujoco</name>
+  <version>0.1.0</version>
+  <description>Two-wheeled self-balancing robot in MuJoCo behind a ros2_control-like interface</description>
+  <maintainer email="twsbr@example.com">twsbr maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_python</buildtool_depend>
+
+  <exec_depend>twsbr_core</exec_depend>
+  <exec_depend>twsbr_bringup</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>twsbr_ros2_control</exec_depend>
+  <exec_depend>twsbr_observer</exec_depend>
+  <exec_depend>twsbr_reference</exec_depend>
+  <exec_depend>twsbr_controller</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,305 @@
+"""Adapter node between the twsbr graph and a robot under ros2_control.
+
+Robot side (the ros2_control interface)
+    * subscribes ``/joint_states`` (sensor_msgs/JointState, e.g. from a
+      ``joint_state_broadcaster``): the two wheel joints' angles [rad] (and rates [rad/s]),
+      which encoders measure *relative to the body*, each along its joint axis;
+    * subscribes ``imu`` (sensor_msgs/Imu, e.g. from an ``imu_sensor_broadcaster``): the body
+      attitude w.r.t. a gravity-aligned frame (REP 145) and the body-frame angular velocity;
+    * publishes ``/<effort_controller>/commands`` (std_msgs/Float64MultiArray, the
+      ``JointGroupEffortController`` input): joint efforts [N m] in the order of
+      ``command_joints``, each along its joint axis.
+
+Graph side (the twsbr driver contract)
+    * publishes ``measured_positions`` (JointState [x, psi, delta], position [m, rad, rad],
+      velocity [m/s, rad/s, rad/s] as a bonus, stamped with the joint_states stamp);
+    * subscribes ``wheel_effort_commands`` (Float64MultiArray [C_L, C_R] [N m] in the order of
+      ``wheel_joints``; positive drives the wheel forward).
+
+Kinematics (:mod:`twsbr_ros2_control.kinematics`): psi = IMU pitch (+ ``pitch_offset``);
+rolling angle phi = sign * encoder + psi; x = R mean(phi), delta = R (phi_R - phi_L) / D, both
+offset so that the first sample reads (``x_initial``, ``delta_initial``).
+
+Pairing of joint_states and imu (parameter ``pairing``): ``exact`` publishes once both
+messages of one stamp are in (lockstep simulators stamp both with the sample time);
+``latest`` publishes on each joint_states with the latest imu if their stamps differ by at
+most ``max_imu_age`` (real drivers, whose broadcasters are not synchronized); the IMU pitch is
+then moved to the joint_states stamp with the gyro rate (``psi + psi' dt``): pairing encoders
+with a pitch one sample old, uncorrected, puts R psi' T of error into x and a sample of delay
+into psi, which was enough to make the MuJoCo robot fall in real time. Default: exact with
+``use_sim_time``, latest otherwise.
+
+Safety (wall time only): with no ``wheel_effort_commands`` for ``command_timeout`` seconds the
+adapter commands zero efforts once per outage (an effort controller holds its last command
+forever). Every command is forwarded one-to-one (an invalid one as zeros), so lockstep
+drivers can pair commands with samples by count.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+
+from twsbr_bringup import topics
+from twsbr_bringup.params import declare
+from twsbr_bringup.runtime import DATA_QOS, run_node, stamp_ns, use_sim_time
+from twsbr_core.params import ConfigError
+
+from .kinematics import Odometry, WheelGeometry, joint_indices
+
+PAIRINGS = ('exact', 'latest')
+SENSOR_QOS_CHOICES = ('reliable', 'best_effort')
+#: Period [s] of the steady-clock command watchdog.
+WATCHDOG_PERIOD_S = 0.05
+#: Unpaired exact-pairing messages kept (older stamps are dropped).
+MAX_PENDING = 50
+
+
+class AdapterNode(Node):
+    """ros2_control adapter (see the module docstring)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('twsbr_ros2_control_adapter', **kwargs)
+        self.wheel_joints = list(declare(
+            self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
+            'Wheel joint names, in the order of wheel_effort_commands data (one name with '
+            'left, one with right); looked up by name in /joint_states.',
+        ))
+        signs = list(declare(
+            self, 'wheel_axis_signs', [1.0, 1.0],
+            'Per wheel_joints entry: +1 if the joint axis points along the body +y (left), '
+            'i.e. a positive angle rolls the wheel forward; -1 if it points along -y.',
+        ))
+        command_joints = list(declare(
+            self, 'command_joints', [''],
+            'Joint order of /<effort_controller>/commands data (the controller\'s `joints`; '
+            "[''] = wheel_joints).",
+        ))
+        self.effort_controller = declare(
+            self, 'effort_controller', 'effort_controller',
+            'Name of the ros2_control effort controller: publishes /<name>/commands.',
+        )
+        joint_states_topic = declare(self, 'joint_states_topic', '/joint_states',
+                                     'JointState topic of the wheel encoders.')
+        imu_topic = declare(self, 'imu_topic', 'imu', 'sensor_msgs/Imu topic of the body IMU.')
+        radius = declare(self, 'wheel_radius', 0.106, 'Wheel radius R [m].',
+                         float_range=(1e-6, 10.0))
+        track = declare(self, 'wheel_separation', 0.438, 'Track D between the wheels [m].',
+                        float_range=(1e-6, 100.0))
+        x_initial = declare(self, 'x_initial', 0.0, 'x [m] reported at the first sample.',
+                            float_range=(-1e6, 1e6))
+        delta_initial = declare(self, 'delta_initial', 0.0,
+                                'delta [rad] reported at the first sample.',
+                                float_range=(-1e6, 1e6))
+        zero_at_start = declare(
+            self, 'zero_at_start', True,
+            'true: offsets make the first sample read (x_initial, delta_initial); false: '
+            'x = R mean(phi) + x_initial (encoders referenced to a known pose).',
+        )
+        pitch_offset = declare(self, 'pitch_offset', 0.0,
+                               'Added to the IMU pitch [rad] (mounting / COM calibration).',
+                               float_range=(-1.5, 1.5))
+        pairing = declare(self, 'pairing', '',
+                          "joint_states/imu pairing: exact | latest ('' = exact with "
+                          'use_sim_time, latest otherwise).')
+        self.max_imu_age = declare(self, 'max_imu_age', 0.05,
+                                   'latest pairing: largest |joint_states - imu| stamp '
+                                   'difference [s].', float_range=(0.0, 10.0))
+        self.command_timeout = declare(
+            self, 'command_timeout', 0.5,
+            'Wall time only: command zero efforts after this long without '
+            'wheel_effort_commands [s] (0 = never).', float_range=(0.0, 3600.0),
+        )
+        sensor_qos = declare(self, 'sensor_qos', 'reliable',
+                             'QoS reliability of the joint_states / imu subscriptions: reliable '
+                             '(lockstep: nothing dropped) | best_effort (matches any publisher).')
+
+        self._left, self._right = topics.wheel_order(self.wheel_joints)
+        if len(signs) != 2 or any(s not in (1.0, -1.0) for s in signs):
+            raise ConfigError(f'wheel_axis_signs must be two of +1.0 / -1.0, got {signs!r}')
+        self.command_joints = self.wheel_joints if command_joints in ([], ['']) else command_joints
+        if sorted(self.command_joints) != sorted(self.wheel_joints):
+            raise ConfigError(
+                f'command_joints {self.command_joints!r} must be the wheel_joints '
+                f'{self.wheel_joints!r} in some order'
+            )
+        self.pairing = pairing or ('exact' if use_sim_time(self) else 'latest')
+        if self.pairing not in PAIRINGS:
+            raise ConfigError(f'pairing must be one of {PAIRINGS}, got {pairing!r}')
+        if sensor_qos not in SENSOR_QOS_CHOICES:
+            raise ConfigError(f'sensor_qos must be one of {SENSOR_QOS_CHOICES}, got {sensor_qos!r}')
+        if not self.effort_controller or '/' in self.effort_controller:
+            raise ConfigError(
+                f'effort_controller must be a plain name, got {self.effort_controller!r}'
+            )
+        self.geometry = WheelGeometry(
+            radius, track, signs[self._left], signs[self._right]
+        )
+        self.odometry = Odometry(
+            self.geometry, x_initial=x_initial, delta_initial=delta_initial,
+            zero_at_start=zero_at_start, pitch_offset=pitch_offset,
+        )
+        # Joint efforts: name -> sign, and the position of each in the command array.
+        self._command_slots = [self.command_joints.index(self.wheel_joints[i])
+                               for i in (self._left, self._right)]
+        self._state_names = [self.wheel_joints[self._left], self.wheel_joints[self._right]]
+        self._state_index_cache: tuple[tuple[str, ...], list[int] | None] = ((), None)
+
+        self._joint_states: dict[int, JointState] = {}
+        self._imus: dict[int, Imu] = {}
+        self._latest_imu: Imu | None = None
+
+        self._meas_msg = JointState(name=list(topics.COORDINATES))
+        self._cmd_msg = Float64MultiArray()
+        self._meas_pub = self.create_publisher(JointState, topics.MEASURED_POSITIONS, DATA_QOS)
+        self.commands_topic = f'/{self.effort_controller}/commands'
+        self._cmd_pub = self.create_publisher(Float64MultiArray, self.commands_topic, DATA_QOS)
+        qos = DATA_QOS if sensor_qos == 'reliable' else QoSProfile(
+            depth=DATA_QOS.depth, reliability=ReliabilityPolicy.BEST_EFFORT
+        )
+        self.create_subscription(JointState, joint_states_topic, self._on_joint_states, qos)
+        self.create_subscription(Imu, imu_topic, self._on_imu, qos)
+        self.create_subscription(Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS,
+                                 self._on_wheel_command, DATA_QOS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_command_wall: float | None = None
+        self._zeroed = False
+        if not use_sim_time(self) and self.command_timeout > 0:
+            self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
+        self.get_logger().info(
+            f'wheels {self._state_names} (signs {self.geometry.left_sign:+g}, '
+            f'{self.geometry.right_sign:+g}), R = {radius:g} m, D = {track:g} m, '
+            f'{self.pairing} pairing -> {self.commands_topic} {self.command_joints}'
+        )
+
+    # ------------------------------------------------------------------------------------
+    # Measurements.
+    def _wheel_indices(self, names: Sequence[str]) -> list[int] | None:
+        key = tuple(names)
+        if key != self._state_index_cache[0]:
+            self._state_index_cache = (key, joint_indices(key, self._state_names))
+        return self._state_index_cache[1]
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        ns = stamp_ns(msg.header.stamp)
+        if self.pairing == 'latest':
+            imu = self._latest_imu
+            if imu is None:
+                return
+            age = abs(ns - stamp_ns(imu.header.stamp)) * 1e-9
+            if age > self.max_imu_age:
+                self.get_logger().warning(
+                    f'imu is {age:.3f} s away from joint_states (> {self.max_imu_age:g} s); '
+                    'no measurement', throttle_duration_sec=5.0,
+                    throttle_time_source_type=self._steady,
+                )
+                return
+            self._emit(msg, imu)
+            return
+        imu = self._imus.pop(ns, None)
+        if imu is None:
+            self._joint_states[ns] = msg
+            self._prune(self._joint_states)
+        else:
+            self._emit(msg, imu)
+
+    def _on_imu(self, msg: Imu) -> None:
+        if self.pairing == 'latest':
+            self._latest_imu = msg
+            return
+        ns = stamp_ns(msg.header.stamp)
+        joints = self._joint_states.pop(ns, None)
+        if joints is None:
+            self._imus[ns] = msg
+            self._prune(self._imus)
+        else:
+            self._emit(joints, msg)
+
+    @staticmethod
+    def _prune(buffer: dict) -> None:
+        while len(buffer) > MAX_PENDING:
+            del buffer[min(buffer)]
+
+    def _emit(self, joints: JointState, imu: Imu) -> None:
+        idx = self._wheel_indices(joints.name)
+        if idx is None or len(joints.position) < len(joints.name):
+            self.get_logger().error(
+                f'joint_states needs positions of {self._state_names}, got {list(joints.name)}',
+                throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
+            )
+            return
+        q = imu.orientation
+        enc_l, enc_r = joints.position[idx[0]], joints.position[idx[1]]
+        psi_rate = imu.angular_velocity.y
+        # Latest pairing: bring the IMU pitch to the encoders' instant with its rate.
+        lead = (stamp_ns(joints.header.stamp) - stamp_ns(imu.header.stamp)) * 1e-9
+        try:
+            if not all(math.isfinite(v) for v in (enc_l, enc_r, psi_rate)):
+                raise ValueError('wheel angles and pitch rate must be finite')
+            x, psi, delta = self.odometry.update(enc_l, enc_r, (q.x, q.y, q.z, q.w),
+                                                 pitch_lead=psi_rate * lead)
+        except ValueError as exc:
+            self.get_logger().error(f'measurement rejected: {exc}', throttle_duration_sec=5.0,
+                                    throttle_time_source_type=self._steady)
+            return
+        msg = self._meas_msg
+        msg.header.stamp = joints.header.stamp
+        msg.position = [x, psi, delta]
+        if len(joints.velocity) == len(joints.name):
+            x_rate, delta_rate = self.geometry.rates(
+                joints.velocity[idx[0]], joints.velocity[idx[1]], psi_rate
+            )
+            msg.velocity = [x_rate, psi_rate, delta_rate]
+        else:
+            msg.velocity = []
+        self._meas_pub.publish(msg)
+
+    # ------------------------------------------------------------------------------------
+    # Commands.
+    def _publish_efforts(self, c_left: float, c_right: float) -> None:
+        efforts = [0.0, 0.0]
+        e_left, e_right = self.geometry.joint_efforts(c_left, c_right)
+        efforts[self._command_slots[0]] = e_left
+        efforts[self._command_slots[1]] = e_right
+        self._cmd_msg.data = efforts
+        self._cmd_pub.publish(self._cmd_msg)
+
+    def _on_wheel_command(self, msg: Float64MultiArray) -> None:
+        data = msg.data
+        self._last_command_wall = time.monotonic()
+        self._zeroed = False
+        if len(data) != 2 or not all(math.isfinite(v) for v in data):
+            self.get_logger().error(
+                'wheel_effort_commands needs 2 finite torques [N m]; commanding zero',
+                throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
+            )
+            self._publish_efforts(0.0, 0.0)  # forwarded one-to-one all the same
+            return
+        self._publish_efforts(data[self._left], data[self._right])
+
+    def _on_watchdog(self) -> None:
+        last = self._last_command_wall
+        if last is None or self._zeroed or time.monotonic() - last < self.command_timeout:
+            return
+        self.get_logger().warning(
+            f'no wheel_effort_commands for {self.command_timeout:g} s; commanding zero effort',
+            throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
+        )
+        self._publish_efforts(0.0, 0.0)
+        self._zeroed = True
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the adapter node; exit status 2 on a bad configuration."""
+    return run_node(AdapterNode, 'twsbr_ros2_control_adapter', argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
