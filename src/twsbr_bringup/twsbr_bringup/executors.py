@@ -13,15 +13,32 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 
 
-def make_executor(context: Context | None = None) -> Executor:
-    """Return an ``EventsExecutor`` when this rclpy has one, else a ``SingleThreadedExecutor``.
+#: Environment variable that selects the executor of :func:`make_executor`.
+EXECUTOR_ENV = 'TWSBR_EXECUTOR'
+#: Values of ``TWSBR_EXECUTOR``: ``events`` (default) or ``single``.
+EXECUTORS = ('events', 'single')
 
-    ``rclpy.experimental.EventsExecutor`` (Jazzy and later) dispatches callbacks with far
-    less Python overhead; older or stripped-down rclpy builds fall back to the classic
-    single-threaded executor, which has the same interface.
+
+def make_executor(context: Context | None = None, kind: str | None = None) -> Executor:
+    """Return the executor the twsbr nodes (and the launcher's monitor) spin in.
+
+    ``kind`` (default: the ``TWSBR_EXECUTOR`` environment variable, else ``events``):
+
+    * ``events``: ``rclpy.experimental.EventsExecutor`` (Jazzy and later), which dispatches
+      callbacks with far less Python overhead; an rclpy build without it falls back to the
+      classic single-threaded executor, which has the same interface;
+    * ``single``: ``rclpy.executors.SingleThreadedExecutor`` (e.g. to compare the two:
+      ``TWSBR_EXECUTOR=single twsbr-launch ...``, or ``bench/graph.py``).
 
     :param context: rclpy context to run in; ``None`` means the default global context.
+    :raises ValueError: ``kind`` (or ``TWSBR_EXECUTOR``) is not one of :data:`EXECUTORS`.
     """
+    if kind is None:
+        kind = os.environ.get(EXECUTOR_ENV, '').strip().lower() or 'events'
+    if kind not in EXECUTORS:
+        raise ValueError(f'{EXECUTOR_ENV} must be one of {EXECUTORS}, got {kind!r}')
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:

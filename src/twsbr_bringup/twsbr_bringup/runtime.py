@@ -3,9 +3,17 @@
 QoS of the graph (see the package README / report):
 
 * data path (measurements, estimates, reference, commands, ground truth, sliding
-  variables): reliable, volatile, keep-last depth 100 -- in lockstep nothing may be dropped,
-  and a depth of 100 rides out a slow subscriber without blocking the publisher;
+  variables): reliable, volatile, keep-last depth 1000 -- in lockstep nothing may be dropped,
+  and a depth of 1000 (5 s at 200 Hz) rides out a slow recorder without blocking the publisher;
 * ``/clock``: reliable, keep-last depth 10.
+
+Simulated time without ``/clock`` callbacks: every sample of the graph carries its time in the
+header stamp, and the nodes only ever need the time of the sample they process. With
+``use_sim_time`` the observer, reference and controller therefore drop the ``/clock``
+subscription rclpy creates and move their ROS clock to the stamp of each sample they process
+(:class:`StampClock`; parameter ``clock_from_stamps``, default true). The clock reads what
+``/clock`` would have made it read, and a lockstep sample costs one DDS delivery and one Python
+callback less per node (the simulator, which publishes ``/clock``, never subscribes to it).
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from collections.abc import Callable, Sequence
 import rclpy
 import rclpy.logging
 from builtin_interfaces.msg import Time
+from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
@@ -23,18 +32,24 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rclpy.time import Time as RclpyTime
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from twsbr_core.params import ConfigError
 from twsbr_core.timebase import NS_PER_S, split_ns
 
 from .executors import make_executor
+from .params import declare
+
+#: The simulated-time topic (absolute).
+CLOCK_TOPIC = '/clock'
 
 #: Lockstep data path: nothing dropped.
 DATA_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=1000,
 )
 
 #: Simulated clock.
@@ -76,6 +91,43 @@ def set_stamp(stamp: Time, ns: int) -> None:
 def use_sim_time(node: Node) -> bool:
     """Whether the node runs on ``/clock`` (lockstep) rather than wall time."""
     return bool(node.get_parameter('use_sim_time').value)
+
+
+class StampClock:
+    """A node's ROS clock driven by the stamps of the samples it processes (see the module doc).
+
+    ``StampClock(node, enabled)``: when ``enabled`` and the node has ``use_sim_time``, the
+    ``/clock`` subscription of the node's time source is destroyed and :meth:`set` moves the
+    node clock to a stamp; otherwise :meth:`set` does nothing and ``/clock`` (or wall time)
+    drives the clock as usual.
+    """
+
+    def __init__(self, node: Node, enabled: bool = True) -> None:
+        self.active = bool(enabled) and use_sim_time(node)
+        self._clock = node.get_clock()
+        self._last_ns = -1
+        if self.active:
+            for sub in list(node.subscriptions):
+                if sub.topic_name == CLOCK_TOPIC and sub.msg_type is ClockMsg:
+                    node.destroy_subscription(sub)
+
+    def set(self, ns: int) -> None:
+        """Move the ROS clock to ``ns`` [ns] (a sample stamp), never backwards."""
+        if self.active and ns > self._last_ns:
+            self._last_ns = ns
+            self._clock.set_ros_time_override(
+                RclpyTime(nanoseconds=ns, clock_type=ClockType.ROS_TIME)
+            )
+
+
+def declare_clock_from_stamps(node: Node) -> StampClock:
+    """Declare the ``clock_from_stamps`` parameter and return the node's :class:`StampClock`."""
+    enabled = declare(
+        node, 'clock_from_stamps', True,
+        'With use_sim_time: set the node clock from the stamps of the processed samples '
+        'instead of subscribing to /clock (same time, one message less per sample).',
+    )
+    return StampClock(node, enabled)
 
 
 def spin_until(

@@ -12,3 +12,4 @@
     torque_limit: 0.0            # per-wheel limit [N m]
     wheel_joints: [left_wheel_joint, right_wheel_joint]
     estimate_timeout: 0.5        # realtime: zero torque after this long without estimate [s]
+    clock_from_stamps: true      # use_sim_time: node clock from sample stamps, no /clock sub

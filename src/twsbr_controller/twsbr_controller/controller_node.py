@@ -9,8 +9,12 @@ all three have arrived it computes the torques and publishes, stamped t_k:
   be remapped to ``/<controller>/commands``);
 * ``sliding_variables``: JointState [s_0, s_1(, s_2)], position = the sliding variables;
 * ``control_effort``: JointState [psi, delta, <left>, <right>], effort = [C_psi, C_delta,
-  C_L, C_R] [N m] as applied (after the per-wheel limit). Published last: in lockstep it is
-  what advances the simulator.
+  C_L, C_R] [N m] as applied (after the per-wheel limit). In lockstep it is what advances
+  the simulator.
+
+Order on the wire: ``wheel_effort_commands`` (what a real-time plant applies), then
+``control_effort`` (what advances the lockstep simulator), then ``sliding_variables``
+(diagnostics), so the next sample starts as early as possible.
 
 On wall time (realtime), if no estimate has produced a command for ``estimate_timeout``
 seconds, zero wheel torques are commanded (once per outage) and a warning is logged.
@@ -28,7 +32,14 @@ from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_bringup import topics
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import DATA_QOS, run_node, set_stamp, stamp_ns, use_sim_time
+from twsbr_bringup.runtime import (
+    DATA_QOS,
+    declare_clock_from_stamps,
+    run_node,
+    set_stamp,
+    stamp_ns,
+    use_sim_time,
+)
 from twsbr_core.control import Command, zero_command
 from twsbr_core.reference import ReferenceSample
 from twsbr_core.simulation import build_controller
@@ -76,6 +87,7 @@ class ControllerNode(Node):
             scenario_name, law=law, control_model=model, controller=changes
         )
         self.controller = build_controller(self.scenario)
+        self._stamp_clock = declare_clock_from_stamps(self)
 
         self._states: dict[int, tuple[float, ...]] = {}
         self._alphas: dict[int, float] = {}
@@ -148,6 +160,7 @@ class ControllerNode(Node):
             return
         command = self.controller.compute(state, alpha, ref)
         self._last_ns = ns
+        self._stamp_clock.set(ns)
         for buffer in (self._states, self._alphas, self._references):
             for stale in [s for s in buffer if s <= ns]:
                 del buffer[stale]
@@ -158,17 +171,17 @@ class ControllerNode(Node):
         wheels[self._left_index] = command.c_left
         wheels[self._right_index] = command.c_right
         self._wheel_msg.data = wheels
-        self._wheel_pub.publish(self._wheel_msg)
+        self._wheel_pub.publish(self._wheel_msg)  # the actuation path in realtime
+        effort = self._effort_msg
+        set_stamp(effort.header.stamp, ns)
+        effort.effort = [command.c_psi, command.c_delta, command.c_left, command.c_right]
+        self._effort_pub.publish(effort)  # advances the lockstep simulator
         sliding = self._sliding_msg
         if len(sliding.name) != len(command.sliding):
             sliding.name = [f's_{i}' for i in range(len(command.sliding))]
         set_stamp(sliding.header.stamp, ns)
         sliding.position = command.sliding
         self._sliding_pub.publish(sliding)
-        effort = self._effort_msg
-        set_stamp(effort.header.stamp, ns)
-        effort.effort = [command.c_psi, command.c_delta, command.c_left, command.c_right]
-        self._effort_pub.publish(effort)
         self._last_command_wall = time.monotonic()
         self._zeroed = False
 

@@ -8,3 +8,4 @@
     max_substep: 0.0             # longest RK4 substep [s]
     model: ''                    # physical | paper
     command_wait_timeout: 5.0    # lockstep: wait for control_effort [s, wall]; 0 = never
+    clock_from_stamps: true      # use_sim_time: node clock from sample stamps, no /clock sub

@@ -26,7 +26,14 @@ from sensor_msgs.msg import JointState
 
 from twsbr_bringup import topics
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import DATA_QOS, run_node, set_stamp, stamp_ns, use_sim_time
+from twsbr_bringup.runtime import (
+    DATA_QOS,
+    declare_clock_from_stamps,
+    run_node,
+    set_stamp,
+    stamp_ns,
+    use_sim_time,
+)
 from twsbr_core.observer import Estimate
 from twsbr_core.simulation import build_observer
 from twsbr_core.timebase import time_from_ns
@@ -64,6 +71,7 @@ class ObserverNode(Node):
         )
         self.observer = build_observer(self.scenario)
         self.wait_for_command = use_sim_time(self) and self.command_wait_timeout > 0
+        self._stamp_clock = declare_clock_from_stamps(self)
 
         self._last_ns: int | None = None  # stamp of the last processed measurement
         self._pending: deque[tuple[int, tuple[float, float, float], float]] = deque()
@@ -150,6 +158,7 @@ class ObserverNode(Node):
                 self.get_logger().error(f'measurement rejected: {exc}', throttle_duration_sec=5.0)
                 continue
             self._last_ns = ns
+            self._stamp_clock.set(ns)
             for stale in [s for s in self._controls if s < ns]:
                 del self._controls[stale]
             self._fill(ns, estimate)
@@ -165,8 +174,9 @@ class ObserverNode(Node):
         self._have_estimate = True
 
     def _publish(self) -> None:
-        self._state_pub.publish(self._state_msg)
+        # Slope first: the reference node waits for it, the controller for both.
         self._slope_pub.publish(self._slope_msg)
+        self._state_pub.publish(self._state_msg)
 
 
 def main(argv: list[str] | None = None) -> int:

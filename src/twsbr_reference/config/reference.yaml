@@ -5,3 +5,4 @@
     model: ''                    # physical | paper
     psi_reference_mode: ''       # exact | paper (eq. 18)
     alpha_limit: 0.0             # |alpha-hat| clamp for psi_ref [rad]
+    clock_from_stamps: true      # use_sim_time: node clock from sample stamps, no /clock sub

@@ -16,7 +16,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from twsbr_bringup import topics
 from twsbr_bringup.params import declare, declare_scenario, scenario_from_parameters
-from twsbr_bringup.runtime import DATA_QOS, run_node, set_stamp, stamp_ns
+from twsbr_bringup.runtime import (
+    DATA_QOS,
+    declare_clock_from_stamps,
+    run_node,
+    set_stamp,
+    stamp_ns,
+)
 from twsbr_core.simulation import build_reference
 from twsbr_core.timebase import time_from_ns
 
@@ -38,6 +44,7 @@ class ReferenceNode(Node):
             scenario_name, control_model=model, psi_reference=psi_mode, alpha_limit=alpha_limit
         )
         self.reference = build_reference(self.scenario)
+        self._stamp_clock = declare_clock_from_stamps(self)
         self._msg = JointTrajectory(joint_names=list(topics.COORDINATES))
         self._point = JointTrajectoryPoint()
         self._pub = self.create_publisher(JointTrajectory, topics.REFERENCE, DATA_QOS)
@@ -49,6 +56,7 @@ class ReferenceNode(Node):
                                     throttle_duration_sec=5.0)
             return
         ns = stamp_ns(msg.header.stamp)
+        self._stamp_clock.set(ns)
         sample = self.reference.sample(time_from_ns(ns), msg.position[0])
         positions, rates, accelerations = sample.as_rows()
         point = self._point

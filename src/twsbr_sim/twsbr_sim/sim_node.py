@@ -4,8 +4,8 @@ Modes (parameter ``mode``):
 
 ``lockstep`` (deterministic, as fast as the CPU allows)
     For each control sample k at t_k = k T (T = 1 / rate_hz, integer nanoseconds): publish
-    ``/clock`` = t_k, ``ground_truth/state``, ``ground_truth/slope`` and then
-    ``measured_positions`` (all stamped t_k); wait for ``control_effort`` stamped t_k, take
+    ``/clock`` = t_k, ``measured_positions``, then ``ground_truth/state`` and
+    ``ground_truth/slope`` (all stamped t_k); wait for ``control_effort`` stamped t_k, take
     its wheel torques (C_L, C_R) [N m], integrate the plant over [t_k, t_{k+1}] and go on
     with k + 1. Stepping is driven from the command callback (no timers). Before step 0 the
     node waits until the observer, reference and controller (and, with ``wait_for_monitor``,
@@ -39,7 +39,15 @@ from std_msgs.msg import Empty, Float64MultiArray
 
 from twsbr_bringup import topics
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import CLOCK_QOS, DATA_QOS, LATCHED_QOS, run_node, set_stamp, stamp_ns
+from twsbr_bringup.runtime import (
+    CLOCK_QOS,
+    DATA_QOS,
+    LATCHED_QOS,
+    StampClock,
+    run_node,
+    set_stamp,
+    stamp_ns,
+)
 from twsbr_core.simulation import FALL_PITCH, build_plant
 from twsbr_core.timebase import period_ns, time_from_ns
 
@@ -142,6 +150,9 @@ class SimNode(Node):
         self._meas_pub = self.create_publisher(JointState, topics.MEASURED_POSITIONS, DATA_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._lockstep = self.mode == 'lockstep'
+        # Lockstep: this node is the /clock source; with use_sim_time its own clock follows
+        # the samples directly instead of a subscription to the /clock it publishes.
+        self._stamp_clock = StampClock(self, self._lockstep)
         if self._lockstep:
             self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS)
             self._effort_sub = self.create_subscription(
@@ -182,6 +193,7 @@ class SimNode(Node):
         y = plant.measure(self._period)
         s = plant.state
         set_stamp(self._clock_msg.clock, self._k_ns)
+        self._stamp_clock.set(self._k_ns)
         for msg in (self._gt_msg, self._slope_msg, self._meas_msg):
             set_stamp(msg.header.stamp, self._k_ns)
         self._gt_msg.position = s[:3]
@@ -192,9 +204,11 @@ class SimNode(Node):
     def _publish_sample(self, *, with_clock: bool) -> None:
         if with_clock:
             self._clock_pub.publish(self._clock_msg)
+        # The measurement right after the clock: it starts the observer -> reference ->
+        # controller chain, while the ground truth (for recorders only) goes out meanwhile.
+        self._meas_pub.publish(self._meas_msg)
         self._gt_pub.publish(self._gt_msg)
         self._slope_pub.publish(self._slope_msg)
-        self._meas_pub.publish(self._meas_msg)
 
     def _fallen(self) -> bool:
         s = self.plant.state
