@@ -16,7 +16,7 @@ import numpy as np
 
 from .control import Command, ControllerConfig, limited_command
 from .models import PlantModel
-from .observer import Estimate, ObserverConfig, observer_matrices
+from .observer import Estimate, ObserverConfig, SampledObserver, observer_matrices
 from .reference import ReferenceSample
 
 
@@ -89,7 +89,7 @@ def luenberger_gain(model: PlantModel, poles: Sequence[float]) -> np.ndarray:
     return np.asarray(control.place(a.T, c.T, list(poles))).T
 
 
-class LinearObserver:
+class LinearObserver(SampledObserver):
     """x-hat' = A x-hat + B u + L (y - C x-hat) on the upright model; alpha-hat = 0.
 
     Discretized like the adaptive observer (RK4 substeps, y linear between samples), so the
@@ -110,50 +110,28 @@ class LinearObserver:
         self._l = l_gain
         self.reset()
 
-    def reset(self, time: float | None = None) -> None:
+    def _reset_state(self) -> None:
         self._x = np.array(self.config.initial_estimate, dtype=float)
-        self._time = time
-        self._last_y: np.ndarray | None = None
-
-    @property
-    def time(self) -> float | None:
-        return self._time
 
     def estimate(self) -> Estimate:
         t = self._time if self._time is not None else math.nan
         return Estimate(t, tuple(float(v) for v in self._x), 0.0, math.nan)
 
-    def update(
-        self, time: float, measurement: Sequence[float], control: Sequence[float]
-    ) -> Estimate:
-        y = np.array(measurement[:3], dtype=float)
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"measurement must be finite, got {tuple(y)}")
-        if self._time is None:
-            self._time, self._last_y = time, y
-            return self.estimate()
-        interval = time - self._time
-        if interval < 0:
-            raise ValueError(f"measurement time went backwards: {time} < {self._time}")
-        if interval > 0:
-            assert self._last_y is not None
-            u = np.array(control[:2], dtype=float)
-            steps = max(1, math.ceil(interval / self.config.max_substep - 1e-9))
-            h = interval / steps
-            y0, dy = self._last_y, (y - self._last_y) / interval
-            bu = self._b @ u
+    def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
+        h = interval / steps
+        y0 = np.array(y_prev)
+        dy = (np.array(y) - y0) / interval
+        bu = self._b @ np.array(control)
 
-            def f(x: np.ndarray, tau: float) -> np.ndarray:
-                return self._a_lc @ x + bu + self._l @ (y0 + dy * tau)
+        def f(x: np.ndarray, tau: float) -> np.ndarray:
+            return self._a_lc @ x + bu + self._l @ (y0 + dy * tau)
 
-            x = self._x
-            for i in range(steps):
-                tau = i * h
-                k1 = f(x, tau)
-                k2 = f(x + 0.5 * h * k1, tau + 0.5 * h)
-                k3 = f(x + 0.5 * h * k2, tau + 0.5 * h)
-                k4 = f(x + h * k3, tau + h)
-                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            self._x = x
-        self._time, self._last_y = time, y
-        return self.estimate()
+        x = self._x
+        for i in range(steps):
+            tau = i * h
+            k1 = f(x, tau)
+            k2 = f(x + 0.5 * h * k1, tau + 0.5 * h)
+            k3 = f(x + 0.5 * h * k2, tau + 0.5 * h)
+            k4 = f(x + h * k3, tau + h)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._x = x

@@ -115,30 +115,18 @@ class Estimate:
     adaptation_gain: float
 
 
-class AdaptiveObserver:
-    """Observer (7) as a sampled-data estimator: call :meth:`update` with each measurement."""
+class SampledObserver:
+    """Sampled-data bookkeeping shared by the observers: checks, time origin, holds.
 
-    def __init__(self, model: PlantModel, config: ObserverConfig | None = None) -> None:
-        self.model = model
-        self.config = config or ObserverConfig()
-        s_bar = solve_s_bar(3)
-        a, _, c = observer_matrices(3)
-        # The structure S^-1 C^T = [l1 I; l2 I] is what makes the scalar code below valid.
-        gain = np.linalg.solve(s_bar, c.T)
-        self.s_bar = s_bar
-        self._l1 = float(gain[0, 0])
-        self._l2 = float(gain[3, 0])
-        expected = np.vstack([self._l1 * np.eye(3), self._l2 * np.eye(3)])
-        if not np.allclose(gain, expected, atol=1e-9):
-            raise RuntimeError("S-bar^-1 C^T lacks the block structure observer (7) relies on")
-        self.reset()
+    Subclasses keep their state, implement :meth:`estimate`, :meth:`_reset_state` and
+    :meth:`_integrate` over one interval (y linear between the two samples, u held).
+    """
 
-    # --------------------------------------------------------------------------------------
+    config: ObserverConfig
+
     def reset(self, time: float | None = None) -> None:
-        """Back to the configured initial estimate, Y = 0, P = P(0)."""
-        cfg = self.config
-        # z = [xh (6), Y (6), P, rho-hat]
-        self._z = [*cfg.initial_estimate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cfg.p0, cfg.initial_alpha]
+        """Back to the configured initial estimate (and, for (7), Y = 0, P = P(0))."""
+        self._reset_state()
         self._time = time
         self._last_y: tuple[float, float, float] | None = None
 
@@ -146,15 +134,6 @@ class AdaptiveObserver:
     def time(self) -> float | None:
         """Time [s] of the last processed measurement (None before the first)."""
         return self._time
-
-    def estimate(self) -> Estimate:
-        z = self._z
-        return Estimate(
-            time=self._time if self._time is not None else math.nan,
-            state=tuple(z[:6]),
-            alpha=z[13],
-            adaptation_gain=z[12],
-        )
 
     def update(
         self, time: float, measurement: Sequence[float], control: Sequence[float]
@@ -177,23 +156,76 @@ class AdaptiveObserver:
         if interval < 0:
             raise ValueError(f"measurement time went backwards: {time} < {self._time}")
         if interval > 0:
-            u0, u1 = float(control[0]), float(control[1])
-            steps = max(1, math.ceil(interval / self.config.max_substep - 1e-9))
-            h = interval / steps
             assert self._last_y is not None
-            y_prev = self._last_y
-            dy = tuple((b - a) / interval for a, b in zip(y_prev, y, strict=True))
-            z = self._z
-            alpha_bound = self.config.bounds.alpha
-            p_max = self.config.p_max
-            for i in range(steps):
-                z = self._rk4(z, i * h, h, y_prev, dy, u0, u1)
-                # Safeguards (see ObserverConfig): P in (0, p_max], alpha-hat projected on Theta.
-                z[12] = min(z[12], p_max)
-                z[13] = max(-alpha_bound, min(alpha_bound, z[13]))
-            self._z = z
+            steps = max(1, math.ceil(interval / self.config.max_substep - 1e-9))
+            control_held = (float(control[0]), float(control[1]))
+            self._integrate(interval, steps, self._last_y, y, control_held)
         self._time, self._last_y = time, y
         return self.estimate()
+
+    def estimate(self) -> Estimate:
+        raise NotImplementedError
+
+    def _reset_state(self) -> None:
+        raise NotImplementedError
+
+    def _integrate(
+        self,
+        interval: float,
+        steps: int,
+        y_prev: tuple[float, float, float],
+        y: tuple[float, float, float],
+        control: tuple[float, float],
+    ) -> None:
+        raise NotImplementedError
+
+
+class AdaptiveObserver(SampledObserver):
+    """Observer (7) as a sampled-data estimator: call :meth:`update` with each measurement."""
+
+    def __init__(self, model: PlantModel, config: ObserverConfig | None = None) -> None:
+        self.model = model
+        self.config = config or ObserverConfig()
+        s_bar = solve_s_bar(3)
+        a, _, c = observer_matrices(3)
+        # The structure S^-1 C^T = [l1 I; l2 I] is what makes the scalar code below valid.
+        gain = np.linalg.solve(s_bar, c.T)
+        self.s_bar = s_bar
+        self._l1 = float(gain[0, 0])
+        self._l2 = float(gain[3, 0])
+        expected = np.vstack([self._l1 * np.eye(3), self._l2 * np.eye(3)])
+        if not np.allclose(gain, expected, atol=1e-9):
+            raise RuntimeError("S-bar^-1 C^T lacks the block structure observer (7) relies on")
+        self.reset()
+
+    # --------------------------------------------------------------------------------------
+    def _reset_state(self) -> None:
+        cfg = self.config
+        # z = [xh (6), Y (6), P, rho-hat]
+        self._z = [*cfg.initial_estimate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cfg.p0, cfg.initial_alpha]
+
+    def estimate(self) -> Estimate:
+        z = self._z
+        return Estimate(
+            time=self._time if self._time is not None else math.nan,
+            state=tuple(z[:6]),
+            alpha=z[13],
+            adaptation_gain=z[12],
+        )
+
+    def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
+        u0, u1 = control
+        h = interval / steps
+        dy = tuple((b - a) / interval for a, b in zip(y_prev, y, strict=True))
+        z = self._z
+        alpha_bound = self.config.bounds.alpha
+        p_max = self.config.p_max
+        for i in range(steps):
+            z = self._rk4(z, i * h, h, y_prev, dy, u0, u1)
+            # Safeguards (see ObserverConfig): P in (0, p_max], alpha-hat projected on Theta.
+            z[12] = min(z[12], p_max)
+            z[13] = max(-alpha_bound, min(alpha_bound, z[13]))
+        self._z = z
 
     # --------------------------------------------------------------------------------------
     def _rk4(self, z, tau, h, y0, dy, u0, u1):  # noqa: ANN001, ANN202 (hot path, plain lists)

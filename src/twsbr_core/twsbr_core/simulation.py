@@ -13,17 +13,17 @@ from __future__ import annotations
 
 import math
 import time as wallclock
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .baseline import LinearObserver, LqrController
-from .control import SlidingModeController
+from .control import Command, SlidingModeController
 from .models import make_model
-from .observer import AdaptiveObserver
+from .observer import AdaptiveObserver, Estimate
 from .plant import Disturbance, MeasurementNoise, PlantSimulator
-from .reference import ReferenceGenerator
+from .reference import ReferenceGenerator, ReferenceSample
 from .scenario import Scenario
 from .timebase import period_ns, time_from_ns
 
@@ -82,6 +82,24 @@ def build_controller(scenario: Scenario) -> SlidingModeController | LqrControlle
     return SlidingModeController(model, scenario.controller)
 
 
+def sample_row(
+    t: float,
+    state: Sequence[float],
+    alpha: float,
+    measurement: Sequence[float],
+    estimate: Estimate,
+    reference: ReferenceSample,
+    command: Command,
+) -> tuple[float, ...]:
+    """One row of the time series, in :data:`COLUMNS` order (missing sliding values: NaN)."""
+    sliding = (*command.sliding, math.nan, math.nan, math.nan)[:3]
+    return (
+        t, *state, alpha, *measurement, *estimate.state, estimate.alpha,
+        estimate.adaptation_gain, *reference.x, reference.psi[0], *reference.delta,
+        command.c_psi, command.c_delta, command.c_left, command.c_right, *sliding,
+    )  # fmt: skip
+
+
 @dataclass
 class SimulationResult:
     """Time series of one run: ``data[:, COLUMNS.index(name)]``, one row per control sample."""
@@ -124,12 +142,7 @@ def simulate(
         ref = reference.sample(t, estimate.alpha)
         command = controller.compute(estimate.state, estimate.alpha, ref)
         control = (command.c_psi, command.c_delta)
-        sliding = (*command.sliding, math.nan, math.nan, math.nan)[:3]
-        rows[k] = (
-            t, *plant.state, plant.alpha, *y, *estimate.state, estimate.alpha,
-            estimate.adaptation_gain, *ref.x, ref.psi[0], *ref.delta,
-            command.c_psi, command.c_delta, command.c_left, command.c_right, *sliding,
-        )  # fmt: skip
+        rows[k] = sample_row(t, plant.state, plant.alpha, y, estimate, ref, command)
         if abs(plant.state[1]) > FALL_PITCH or not all(math.isfinite(v) for v in plant.state):
             fell = True
             break

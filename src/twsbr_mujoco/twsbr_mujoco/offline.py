@@ -27,6 +27,7 @@ from twsbr_core.simulation import (
     build_controller,
     build_observer,
     build_reference,
+    sample_row,
 )
 from twsbr_core.timebase import period_ns, time_from_ns
 from twsbr_ros2_control.kinematics import Odometry, WheelGeometry
@@ -62,12 +63,7 @@ def simulate_mujoco(scenario: Scenario, config: MujocoConfig | None = None) -> S
         ref = reference.sample(t, estimate.alpha)
         command = controller.compute(estimate.state, estimate.alpha, ref)
         control = (command.c_psi, command.c_delta)
-        sliding = (*command.sliding, math.nan, math.nan, math.nan)[:3]
-        rows[k] = (
-            t, *s.state, s.alpha, *y, *estimate.state, estimate.alpha,
-            estimate.adaptation_gain, *ref.x, ref.psi[0], *ref.delta,
-            command.c_psi, command.c_delta, command.c_left, command.c_right, *sliding,
-        )  # fmt: skip
+        rows[k] = sample_row(t, s.state, s.alpha, y, estimate, ref, command)
         if abs(s.state[1]) > FALL_PITCH or not math.isfinite(s.state[1]):
             fell = True
             break
