@@ -40,8 +40,12 @@ $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/pypro
 test: venv
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VPY) -m pytest -q test
 
+# Paper scenario 1 over the four-node graph in lockstep: metrics on stdout, then the report
+# (runs/demo/report/report.html with the figures and the metrics table).
 demo: venv
 	$(VENV)/bin/twsbr-launch --scenario paper_scenario_1 --mode lockstep --out runs/demo
+	$(VENV)/bin/twsbr-report runs/demo --out runs/demo/report
+	@echo "report: runs/demo/report/report.html"
 
 lint: venv
 	$(VENV)/bin/ruff check .
