@@ -23,6 +23,7 @@ seconds, zero wheel torques are commanded (once per outage) and a warning is log
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -47,6 +48,17 @@ from twsbr_core.timebase import time_from_ns
 
 #: Period [s] of the steady-clock estimate watchdog (realtime).
 WATCHDOG_PERIOD_S = 0.05
+
+
+#: Unpaired inputs kept per stream (by stamp); older ones are dropped, so a stream that
+#: stops pairing (e.g. the reference node died) cannot grow memory without bound.
+MAX_UNPAIRED = 200
+
+
+def _store(buffer: dict[int, Any], ns: int, value: Any) -> None:
+    buffer[ns] = value
+    if len(buffer) > MAX_UNPAIRED:
+        del buffer[min(buffer)]
 
 
 class ControllerNode(Node):
@@ -124,7 +136,7 @@ class ControllerNode(Node):
         ns = stamp_ns(msg.header.stamp)
         if ns >= self._last_ns:
             p, v = msg.position, msg.velocity
-            self._states[ns] = (p[0], p[1], p[2], v[0], v[1], v[2])
+            _store(self._states, ns, (p[0], p[1], p[2], v[0], v[1], v[2]))
             self._try_compute(ns)
 
     def _on_slope(self, msg: JointState) -> None:
@@ -134,7 +146,7 @@ class ControllerNode(Node):
             return
         ns = stamp_ns(msg.header.stamp)
         if ns >= self._last_ns:
-            self._alphas[ns] = msg.position[0]
+            _store(self._alphas, ns, msg.position[0])
             self._try_compute(ns)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -147,9 +159,9 @@ class ControllerNode(Node):
         if ns >= self._last_ns:
             pt = msg.points[0]
             p, v, a = pt.positions, pt.velocities, pt.accelerations
-            self._references[ns] = ReferenceSample(
+            _store(self._references, ns, ReferenceSample(
                 time_from_ns(ns), (p[0], v[0], a[0]), (p[1], v[1], a[1]), (p[2], v[2], a[2])
-            )
+            ))
             self._try_compute(ns)
 
     def _try_compute(self, ns: int) -> None:
