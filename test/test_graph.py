@@ -42,3 +42,25 @@ def test_lockstep_graph_matches_offline(ros_env: dict[str, str], tmp_path: Path)
         np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
         ok = ~np.isnan(a)
         assert np.max(np.abs(a[ok] - b[ok]), initial=0.0) <= 1e-6, name
+
+
+@pytest.mark.ros
+def test_lqr_baseline_runs_in_the_graph_like_offline(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """``--law lqr`` gives controller and observer the baseline (LQR + linear observer)."""
+    out = tmp_path / 'lqr'
+    cmd = [
+        sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
+        '--mode', 'lockstep', '--duration', '3', '--law', 'lqr', '--timeout', '60',
+        '--no-figures', '--out', str(out),
+    ]
+    proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
+    offline = simulate(
+        load_scenario('paper_scenario_1').with_overrides(duration=3.0, law='lqr')
+    )
+    assert np.all(graph['alpha_hat'] == 0.0)  # the baseline has no slope estimate
+    for name in ('x', 'psi', 'x_hat', 'psi_dot_hat', 'c_psi', 'c_delta'):
+        np.testing.assert_allclose(graph[name], offline.column(name), rtol=0, atol=1e-6)

@@ -234,8 +234,9 @@ def node_commands(args: argparse.Namespace) -> dict[str, list[str]]:
         per_node['sim'] += _param('plant_model', args.plant)
         for name in ('observer', 'reference', 'controller'):
             per_node[name] += _param('model', args.plant)
-    if args.law is not None:
+    if args.law is not None:  # the observer too: law lqr pairs with the linear observer
         per_node['controller'] += _param('law', args.law)
+        per_node['observer'] += _param('law', args.law)
     return {
         name: [sys.executable, '-m', module, '--ros-args', *common, *per_node[name]]
         for name, module in NODES

@@ -159,7 +159,7 @@ def scenario_from_parameters(
         name_or_path: shipped scenario name or YAML path.
         duration: run length [s] (0 = scenario).
         control_rate: observer/controller sample rate [Hz] (0 = scenario).
-        law: ``coupled`` | ``paper`` ('' = scenario).
+        law: ``coupled`` | ``paper`` | ``lqr`` ('' = scenario).
         plant_model: model of the simulated robot ('' = scenario).
         control_model: internal model of observer/reference/controller ('' = scenario).
         plant_step: plant RK4 step [s] (0 = scenario).

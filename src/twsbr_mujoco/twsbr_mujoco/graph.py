@@ -134,8 +134,9 @@ def node_commands(
     if model is not None:
         for key in ('observer', 'reference', 'controller'):
             per[key] += _param('model', model)
-    if law is not None:
+    if law is not None:  # the observer too: law lqr pairs with the linear observer
         per['controller'] += _param('law', law)
+        per['observer'] += _param('law', law)
     return {
         key: [python, '-m', module, '--ros-args',
               *(common if key != 'adapter' else common[2:]), *per[key]]

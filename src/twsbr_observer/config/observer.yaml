@@ -7,5 +7,6 @@
     output_gain: 0.0             # K = output_gain * I3
     max_substep: 0.0             # longest RK4 substep [s]
     model: ''                    # physical | paper
+    law: ''                      # coupled | paper: observer (7); lqr: linear observer
     command_wait_timeout: 5.0    # lockstep: wait for control_effort [s, wall]; 0 = never
     clock_from_stamps: true      # use_sim_time: node clock from sample stamps, no /clock sub

@@ -60,6 +60,9 @@ class ObserverNode(Node):
         }
         model = declare(self, 'model', '',
                         "Internal model: physical | paper ('' = scenario).")
+        law = declare(self, 'law', '',
+                      "Control law the estimate serves: coupled | paper use observer (7), lqr "
+                      "the baseline's linear observer without slope estimate ('' = scenario).")
         self.command_wait_timeout = declare(
             self, 'command_wait_timeout', 5.0,
             'Lockstep: longest wait [s, wall clock] of a measurement for the control_effort '
@@ -67,7 +70,7 @@ class ObserverNode(Node):
             float_range=(0.0, 3600.0),
         )
         self.scenario = scenario_from_parameters(
-            scenario_name, observer=changes, control_model=model
+            scenario_name, observer=changes, control_model=model, law=law
         )
         self.observer = build_observer(self.scenario)
         self.wait_for_command = use_sim_time(self) and self.command_wait_timeout > 0
