@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 import rclpy
 import rclpy.logging
 from builtin_interfaces.msg import Time
+from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
@@ -70,6 +71,14 @@ LATCHED_QOS = QoSProfile(
 
 #: Longest single executor call [s] of :func:`spin_until` (bounds the reaction to SIGINT).
 SPIN_SLICE_S = 0.2
+
+#: Period [s] of the no-op wake-up timer of :func:`run_node` (bounds the reaction to signals).
+WAKE_PERIOD_S = 0.1
+
+
+def _no_op() -> None:
+    """Callback of the wake-up timer."""
+
 
 #: Exit status of a node whose parameters or scenario are invalid.
 EXIT_CONFIG_ERROR = 2
@@ -168,6 +177,10 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
         except CONFIG_ERRORS as exc:
             rclpy.logging.get_logger(logger_name).error(f'invalid configuration: {exc}')
             return EXIT_CONFIG_ERROR
+        # A steady no-op timer keeps the executor waking up even when no message arrives (the
+        # end of a lockstep run): the EventsExecutor's bounded spin can otherwise block in C++
+        # past its timeout, and the SIGINT/SIGTERM flag is only seen between spins.
+        node.create_timer(WAKE_PERIOD_S, _no_op, clock=Clock(clock_type=ClockType.STEADY_TIME))
         executor = make_executor()
         executor.add_node(node)
         done = getattr(node, 'done', None) or Future()
