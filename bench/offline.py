@@ -9,11 +9,13 @@ Run from the repository root::
    solve_ivp`` (RK45, rtol 1e-8, atol 1e-10) of the plant from t_k to t_{k+1} with the torques
    held, and of observer (7) over the same interval (the core's own right-hand sides:
    ``PlantModel.accelerations`` with the scenario's slope and disturbance, and
-   ``AdaptiveObserver._rhs``; the
-   same reference generator and controller). If that would take more than
-   ``BASELINE_BUDGET_S`` it runs the first ``BASELINE_SHORT_S`` only and extrapolates.
+   ``kernels.observer_rhs``; the same reference generator and controller). If that would
+   take more than ``BASELINE_BUDGET_S`` it runs the first ``BASELINE_SHORT_S`` only and
+   extrapolates.
 3. Prints the machine, both wall times, their ratio, the largest |x| difference between the
-   two trajectories, and whether the target (60 s simulated in <= 2 s wall) is met.
+   two trajectories, and whether the targets (60 s simulated in <= 2 s wall, issue 2; in
+   <= 1 s, issue 7) are met. The core time excludes numba's one-off compilation (cached on
+   disk; the first run of a fresh checkout compiles for ~15 s), which is printed apart.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import numpy as np
 import scipy
 from scipy.integrate import solve_ivp
 
+from twsbr_core import kernels
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_core.simulation import (
     FALL_PITCH,
@@ -43,8 +46,8 @@ from twsbr_core.timebase import period_ns, time_from_ns
 SCENARIO = "paper_scenario_1"
 DURATION_S = 60.0
 CONTROL_RATE_HZ = 1000.0
-#: Target of the core simulator [s wall] for DURATION_S simulated.
-TARGET_WALL_S = 2.0
+#: Targets of the core simulator [s wall] for DURATION_S simulated (issues 2 and 7).
+TARGETS_WALL_S = (2.0, 1.0)
 #: Longest the full baseline may take [s wall]; beyond, run BASELINE_SHORT_S and extrapolate.
 BASELINE_BUDGET_S = 120.0
 BASELINE_SHORT_S = 10.0
@@ -83,7 +86,8 @@ def solve_ivp_loop(scenario: Scenario, duration: float) -> BaselineRun:
     accelerations = plant.model.accelerations  # eq. (1): F + G u + d
     slope, disturbance = plant.slope, plant.disturbance
 
-    z = np.array(observer._z, dtype=float)  # [xh (6), Y (6), P, alpha-hat], initial values
+    z = observer.initial_state()  # [xh (6), Y (6), P, alpha-hat]
+    mc, gains, bounds = observer.model.constants, observer.gains, observer.config.bounds.as_array()
     state = np.array(plant.state, dtype=float)
     times = np.full(n_samples, np.nan)
     states = np.full((n_samples, 6), np.nan)
@@ -103,7 +107,9 @@ def solve_ivp_loop(scenario: Scenario, duration: float) -> BaselineRun:
             y0 = y_prev
 
             def observer_rhs(tau: float, zz: np.ndarray, y0=y0, dy=dy, u0=u0, u1=u1) -> list:
-                return observer._rhs(zz.tolist(), tau, y0, dy, u0, u1)
+                out = np.empty(14)
+                kernels.observer_rhs(mc, gains, bounds, zz, tau, *y0, *dy, u0, u1, out)
+                return out
 
             sol = solve_ivp(observer_rhs, (0.0, interval), z, method="RK45", rtol=RTOL, atol=ATOL)
             rhs_calls += sol.nfev
@@ -147,15 +153,25 @@ def main() -> int:
     ]
     print("\n".join(lines), flush=True)
 
+    wall = time.perf_counter()
+    simulate(scenario.with_overrides(duration=0.01))  # compiles, or loads numba's disk cache
+    print(
+        f"kernels ready in {time.perf_counter() - wall:.2f} s (numba: "
+        f"{'yes' if kernels.HAVE_NUMBA else 'no, plain Python'})",
+        flush=True,
+    )
     walls = []
     for _ in range(CORE_REPEATS):
         wall = time.perf_counter()
         core = simulate(scenario)
         walls.append(time.perf_counter() - wall)
     core_wall = min(walls)
-    print(f"core simulate(): {core.sim_seconds:.3f} s simulated in {core_wall:.3f} s wall "
-          f"(best of {CORE_REPEATS}: {', '.join(f'{w:.2f}' for w in walls)} s; "
-          f"fell: {core.fell})", flush=True)
+    print(
+        f"core simulate(): {core.sim_seconds:.3f} s simulated in {core_wall:.3f} s wall "
+        f"(best of {CORE_REPEATS}: {', '.join(f'{w:.2f}' for w in walls)} s; "
+        f"fell: {core.fell})",
+        flush=True,
+    )
 
     probe = solve_ivp_loop(scenario, PROBE_S)
     estimate = probe.wall_seconds * DURATION_S / PROBE_S
@@ -163,9 +179,11 @@ def main() -> int:
         baseline_duration, note = DURATION_S, "full run"
     else:
         baseline_duration = BASELINE_SHORT_S
-        note = (f"probe of {PROBE_S:g} s predicts {estimate:.0f} s wall > "
-                f"{BASELINE_BUDGET_S:g} s budget: ran the first {BASELINE_SHORT_S:g} s and "
-                f"extrapolated x{DURATION_S / BASELINE_SHORT_S:g}")
+        note = (
+            f"probe of {PROBE_S:g} s predicts {estimate:.0f} s wall > "
+            f"{BASELINE_BUDGET_S:g} s budget: ran the first {BASELINE_SHORT_S:g} s and "
+            f"extrapolated x{DURATION_S / BASELINE_SHORT_S:g}"
+        )
     baseline = solve_ivp_loop(scenario, baseline_duration)
     simulated = float(baseline.t[-1]) if len(baseline.t) else 0.0
     baseline_60 = baseline.wall_seconds * DURATION_S / max(simulated, 1e-9)
@@ -177,19 +195,26 @@ def main() -> int:
     x_diff = np.abs(baseline.states[:n, 0] - core.column("x")[:n])
     psi_diff = np.abs(baseline.states[:n, 1] - core.column("psi")[:n])
     close = bool(np.nanmax(x_diff) < 1e-3)
-    print("\n".join([
-        f"solve_ivp baseline (RK45 rtol {RTOL:g} atol {ATOL:g}, plant + observer per period): "
-        f"{simulated:.3f} s simulated in {baseline.wall_seconds:.2f} s wall, "
-        f"{baseline.rhs_calls} RHS calls (fell: {baseline.fell}) [{note}]",
-        f"baseline for {DURATION_S:g} s: {baseline_60:.1f} s wall"
-        f"{' (extrapolated)' if baseline_duration < DURATION_S else ''}",
-        f"trajectories over the first {float(core.column('t')[n - 1]):.3f} s: max |x diff| "
-        f"{np.nanmax(x_diff):.3e} m, max |psi diff| {np.nanmax(psi_diff):.3e} rad "
-        f"({'close' if close else 'NOT close'}, tolerance 1e-3 m)",
-        f"ratio baseline / core: {baseline_60 / core_wall:.1f}x",
-        f"target: {DURATION_S:g} s simulated in <= {TARGET_WALL_S:g} s wall: "
-        f"{'MET' if core_wall <= TARGET_WALL_S else 'NOT MET'} ({core_wall:.2f} s)",
-    ]))
+    print(
+        "\n".join(
+            [
+                f"solve_ivp baseline (RK45 rtol {RTOL:g} atol {ATOL:g}, plant + observer per period): "
+                f"{simulated:.3f} s simulated in {baseline.wall_seconds:.2f} s wall, "
+                f"{baseline.rhs_calls} RHS calls (fell: {baseline.fell}) [{note}]",
+                f"baseline for {DURATION_S:g} s: {baseline_60:.1f} s wall"
+                f"{' (extrapolated)' if baseline_duration < DURATION_S else ''}",
+                f"trajectories over the first {float(core.column('t')[n - 1]):.3f} s: max |x diff| "
+                f"{np.nanmax(x_diff):.3e} m, max |psi diff| {np.nanmax(psi_diff):.3e} rad "
+                f"({'close' if close else 'NOT close'}, tolerance 1e-3 m)",
+                f"ratio baseline / core: {baseline_60 / core_wall:.1f}x",
+                *(
+                    f"target: {DURATION_S:g} s simulated in <= {target:g} s wall: "
+                    f"{'MET' if core_wall <= target else 'NOT MET'} ({core_wall:.3f} s)"
+                    for target in TARGETS_WALL_S
+                ),
+            ]
+        )
+    )
     return 0 if close else 1
 
 

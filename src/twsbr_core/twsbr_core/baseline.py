@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .control import Command, ControllerConfig, limited_command
 from .models import PlantModel
 from .observer import Estimate, ObserverConfig, SampledObserver, observer_matrices
@@ -64,19 +65,16 @@ class LqrController:
         self.model = model
         self.config = config or ControllerConfig(law="lqr")
         self.gain = lqr_gain(model, weights)
-        self._k = [list(map(float, row)) for row in self.gain]
+        self._gain = np.ascontiguousarray(self.gain, dtype=float)
+        kernels.warm_up()
 
     def compute(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
     ) -> Command:
         del alpha_hat  # the baseline has no slope estimate
-        x_r, psi_r, delta_r = reference.x, reference.psi, reference.delta
-        error = (
-            state[0] - x_r[0], state[1] - psi_r[0], state[2] - delta_r[0],
-            state[3] - x_r[1], state[4] - psi_r[1], state[5] - delta_r[1],
-        )  # fmt: skip
-        c_psi = -sum(k * e for k, e in zip(self._k[0], error, strict=True))
-        c_delta = -sum(k * e for k, e in zip(self._k[1], error, strict=True))
+        c_psi, c_delta = kernels.lqr_command(
+            self._gain, np.asarray(state, dtype=float), reference.as_vector()
+        )
         return limited_command(c_psi, c_delta, (), self.config.torque_limit)
 
 
@@ -105,33 +103,20 @@ class LinearObserver(SampledObserver):
         a, b = linearize_at_upright(model)
         l_gain = luenberger_gain(model, poles)
         _, _, c = observer_matrices(3)
-        self._a_lc = a - l_gain @ c
-        self._b = b
-        self._l = l_gain
+        self._a_lc = np.ascontiguousarray(a - l_gain @ c)
+        self._b = np.ascontiguousarray(b)
+        self._l = np.ascontiguousarray(l_gain)
         self.reset()
+        kernels.warm_up()
 
     def _reset_state(self) -> None:
         self._x = np.array(self.config.initial_estimate, dtype=float)
 
     def estimate(self) -> Estimate:
         t = self._time if self._time is not None else math.nan
-        return Estimate(t, tuple(float(v) for v in self._x), 0.0, math.nan)
+        return Estimate(t, tuple(self._x.tolist()), 0.0, math.nan)
 
     def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
-        h = interval / steps
-        y0 = np.array(y_prev)
-        dy = (np.array(y) - y0) / interval
-        bu = self._b @ np.array(control)
-
-        def f(x: np.ndarray, tau: float) -> np.ndarray:
-            return self._a_lc @ x + bu + self._l @ (y0 + dy * tau)
-
-        x = self._x
-        for i in range(steps):
-            tau = i * h
-            k1 = f(x, tau)
-            k2 = f(x + 0.5 * h * k1, tau + 0.5 * h)
-            k3 = f(x + 0.5 * h * k2, tau + 0.5 * h)
-            k4 = f(x + h * k3, tau + h)
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._x = x
+        kernels.linear_observer_integrate(
+            self._a_lc, self._b, self._l, self._x, interval, steps, *y_prev, *y, *control
+        )

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import place_poles
 
-from .models import PlantModel, merge_torques, split_torques
+from . import kernels
+from .models import PlantModel
 from .prolongation import ProlongationBounds
 from .reference import ReferenceSample
 
@@ -83,7 +84,7 @@ class Command:
 
 def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
     """Boundary-layer reaching term k s / (|s| + eps) + beta s of (21)."""
-    return k * s / (abs(s) + epsilon) + beta * s
+    return kernels.reaching(float(s), float(k), float(epsilon), float(beta))
 
 
 def coupled_surface_coefficients(
@@ -122,67 +123,38 @@ def coupled_surface_coefficients(
 
 
 class SlidingModeController:
-    """Eq. (21)-type control with the paper's or the coupled sliding variable."""
+    """Eq. (21)-type control with the paper's or the coupled sliding variable.
+
+    The law itself is :func:`twsbr_core.kernels.sliding_mode_command` (paper: rows 1-2 of (21)
+    through the generalized inverse (45); coupled: equivalent control on
+    s = c1 e_x + c2 e_x' + c3 e_psi + e_psi' plus the reaching law; yaw: row 3 of (21)).
+    """
 
     def __init__(self, model: PlantModel, config: ControllerConfig | None = None) -> None:
         self.model = model
         self.config = config or ControllerConfig()
         self.surface = coupled_surface_coefficients(model, self.config.sliding_poles)
+        self.law_code = kernels.LAW_PAPER if self.config.law == "paper" else kernels.LAW_COUPLED
+        self._gains = self.gains
+        self._surface = np.array(self.surface)
+        self._bounds = self.config.bounds.as_array()
+        kernels.warm_up()
+
+    @property
+    def gains(self) -> np.ndarray:
+        """[k, epsilon, beta, lambda, torque_limit], the vector the kernels take (``CG_*``)."""
+        cfg = self.config
+        return np.array([cfg.k, cfg.epsilon, cfg.beta, cfg.lam, cfg.torque_limit])
 
     def compute(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
     ) -> Command:
         """Torques for estimate ``state`` (SI, state order) and ``alpha_hat`` [rad]."""
-        cfg = self.config
-        psi_s, w_s, alpha_s, _ = cfg.bounds.saturate(state[1], state[4], alpha_hat)
-        f1, f2, g11, g21, g32 = self.model.terms(psi_s, w_s, alpha_s)
-        x_r, psi_r, delta_r = reference.x, reference.psi, reference.delta
-        # Yaw channel, eq. (19)-(21) row 3 (F3 = 0): both laws.
-        e_d = delta_r[0] - state[2]
-        e_d_dot = delta_r[1] - state[5]
-        s_delta = cfg.lam * e_d + e_d_dot
-        c_delta = (
-            delta_r[2] + cfg.lam * e_d_dot + reaching(s_delta, cfg.k, cfg.epsilon, cfg.beta)
-        ) / g32
-        if cfg.law == "paper":
-            c_psi, sliding = self._paper_x_psi(state, f1, f2, g11, g21, x_r, psi_r)
-            sliding = (*sliding, s_delta)
-        else:
-            c_psi, s = self._coupled_x_psi(state, f1, f2, g11, g21, x_r, psi_r)
-            sliding = (s, s_delta)
-        return self._limited(c_psi, c_delta, sliding)
-
-    def _paper_x_psi(self, state, f1, f2, g11, g21, x_r, psi_r):  # noqa: ANN001, ANN202
-        """Rows 1-2 of (21) through the generalized inverse (45): one torque, two channels."""
-        cfg = self.config
-        v = []
-        sliding = []
-        for i, (ref, f) in enumerate(((x_r, f1), (psi_r, f2))):
-            e = ref[0] - state[i]
-            e_dot = ref[1] - state[3 + i]
-            s = cfg.lam * e + e_dot  # (19)
-            sliding.append(s)
-            v.append(ref[2] - f + cfg.lam * e_dot + reaching(s, cfg.k, cfg.epsilon, cfg.beta))
-        return v[0] / (2.0 * g11) + v[1] / (2.0 * g21), tuple(sliding)
-
-    def _coupled_x_psi(self, state, f1, f2, g11, g21, x_r, psi_r):  # noqa: ANN001, ANN202
-        """Equivalent control on s = c1 e_x + c2 e_x' + c3 e_psi + e_psi' plus the reaching law.
-
-        s' = c1 e_x' + c2 (f1 + g11 u - x_r'') + c3 e_psi' + f2 + g21 u - psi_ref'' is set to
-        -(k s / (|s| + eps) + beta s) and solved for u = C_psi.
-        """
-        cfg = self.config
-        c1, c2, c3 = self.surface
-        e_x = state[0] - x_r[0]
-        e_v = state[3] - x_r[1]
-        e_psi = state[1] - psi_r[0]
-        e_w = state[4] - psi_r[1]
-        s = c1 * e_x + c2 * e_v + c3 * e_psi + e_w
-        drift = c1 * e_v + c2 * (f1 - x_r[2]) + c3 * e_w + f2 - psi_r[2]
-        c_psi = -(reaching(s, cfg.k, cfg.epsilon, cfg.beta) + drift) / (c2 * g11 + g21)
-        return c_psi, s
-
-    def _limited(self, c_psi: float, c_delta: float, sliding: tuple[float, ...]) -> Command:
+        c_psi, c_delta, s0, s1, s2 = kernels.sliding_mode_command(
+            self.model.constants, self._gains, self._bounds, self._surface, self.law_code,
+            np.asarray(state, dtype=float), float(alpha_hat), reference.as_vector(),
+        )  # fmt: skip
+        sliding = (s0, s1, s2) if self.law_code == kernels.LAW_PAPER else (s0, s1)
         return limited_command(c_psi, c_delta, sliding, self.config.torque_limit)
 
 
@@ -190,17 +162,16 @@ def limited_command(
     c_psi: float, c_delta: float, sliding: tuple[float, ...], torque_limit: float
 ) -> Command:
     """Split (C_psi, C_delta) onto the wheels, clamp each to +-torque_limit [N m], merge back."""
-    c_left, c_right = split_torques(c_psi, c_delta)
-    left = max(-torque_limit, min(torque_limit, c_left))
-    right = max(-torque_limit, min(torque_limit, c_right))
-    applied_psi, applied_delta = merge_torques(left, right)
+    applied_psi, applied_delta, left, right, saturated = kernels.limit_torques(
+        float(c_psi), float(c_delta), float(torque_limit)
+    )
     return Command(
         c_psi=applied_psi,
         c_delta=applied_delta,
         c_left=left,
         c_right=right,
         sliding=sliding,
-        saturated=(left != c_left) or (right != c_right),
+        saturated=saturated,
     )
 
 

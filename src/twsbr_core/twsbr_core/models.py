@@ -37,8 +37,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import brentq
 
+from . import kernels
 from .params import TABLE_1, RobotParameters
 
 #: Names of the three generalized coordinates, in state order.
@@ -58,6 +58,8 @@ class PlantModel:
     name = "abstract"
     #: +1 for the paper's f2 slope term, -1 for the derived one.
     _f2_slope_sign = 0.0
+    #: True when the static equilibrium has the derived model's closed form.
+    _closed_form_equilibrium = False
 
     def __init__(self, params: RobotParameters = TABLE_1) -> None:
         self.params = params
@@ -77,12 +79,48 @@ class PlantModel:
         self._g21_scale = self._g21_scale_factor()
         self.g32 = 2 * p.D / ((p.M_r * p.R + p.J_r / p.R) * p.D**2 + 2 * p.J_delta * p.R)
         self.yaw_inertia = p.J_delta + (p.M_r + p.J_r / p.R**2) * p.D**2 / 2  # [kg m^2]
+        self._constants = self._build_constants()
 
     def _g21_scale_factor(self) -> float:
         raise NotImplementedError
 
     # ----------------------------------------------------------------------------------------
     # eq. (1)
+    @property
+    def constants(self) -> np.ndarray:
+        """This model's constants as the float64 vector the kernels take (layout: ``kernels.MC_*``).
+
+        Read-only; built once. Everything numeric per sample goes through it, so the classes,
+        the offline loop and a batch of robots evaluate eq. (1) with the same code.
+        """
+        return self._constants
+
+    def _build_constants(self) -> np.ndarray:
+        p = self.params
+        mc = np.zeros(kernels.N_MODEL_CONSTANTS)
+        mc[kernels.MC_KC2] = self._k_c2
+        mc[kernels.MC_MW] = self._m_w
+        mc[kernels.MC_IB] = self._I_b
+        mc[kernels.MC_A1] = self._a1
+        mc[kernels.MC_A2] = self._a2
+        mc[kernels.MC_A3] = self._a3
+        mc[kernels.MC_B2] = self._b2
+        mc[kernels.MC_B3] = self._b3
+        mc[kernels.MC_SIGMA] = self._f2_slope_sign
+        mc[kernels.MC_G11_0] = self._g11_0
+        mc[kernels.MC_G11_C] = self._g11_c
+        mc[kernels.MC_G21_C] = self._g21_c
+        mc[kernels.MC_G21_SCALE] = self._g21_scale
+        mc[kernels.MC_G32] = self.g32
+        mc[kernels.MC_EQ_RATIO] = (p.M_p + 2 * p.M_r) * p.R / (p.M_p * p.L)
+        mc[kernels.MC_PHYSICAL] = 1.0 if self._closed_form_equilibrium else 0.0
+        mc[kernels.MC_M_R] = p.M_r
+        mc[kernels.MC_R] = p.R
+        mc[kernels.MC_M_P] = p.M_p
+        mc[kernels.MC_L] = p.L
+        mc.setflags(write=False)
+        return mc
+
     def B_bar(self, psi: float, alpha: float) -> float:
         """B-bar of eq. (1) [kg^2 m^4]; always negative (it is -R^2 det M)."""
         c = math.cos(psi + alpha)
@@ -93,19 +131,7 @@ class PlantModel:
 
         Units: f1 [m/s^2], f2 [rad/s^2], g11 [m/(s^2 N m)], g21 and g32 [rad/(s^2 N m)].
         """
-        c = math.cos(psi + alpha)
-        s = math.sin(psi + alpha)
-        sp = math.sin(psi)
-        sa = math.sin(alpha)
-        inv_b = 1.0 / (self._k_c2 * c * c - self._m_w * self._I_b)
-        w2 = psi_dot * psi_dot
-        f1 = (self._a1 * sp * c + self._a2 * sa - self._a3 * w2 * s) * inv_b
-        f2 = (
-            self._k_c2 * w2 * s * c - self._b2 * sp + self._f2_slope_sign * self._b3 * sa * c
-        ) * inv_b
-        g11 = -2.0 * (self._g11_0 + self._g11_c * c) * inv_b
-        g21 = self._g21_scale * (self._g21_c * c + self._m_w) * inv_b
-        return f1, f2, g11, g21, self.g32
+        return kernels.model_terms(self._constants, float(psi), float(psi_dot), float(alpha))
 
     def alpha_terms(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, ...]:
         """Analytic d/dalpha of (f1, f2, g11, g21) (g32 does not depend on alpha)."""
@@ -114,36 +140,11 @@ class PlantModel:
     def terms_and_alpha_terms(self, psi: float, psi_dot: float, alpha: float) -> tuple[float, ...]:
         """(f1, f2, g11, g21, g32, df1, df2, dg11, dg21): :meth:`terms` and their d/dalpha.
 
-        One evaluation of the shared trigonometry, for the observer's hot loop. Each entry is
+        One evaluation of the shared trigonometry (the observer's hot loop). Each entry is
         N / B-bar, so d/dalpha = (N' - N B-bar' / B-bar) / B-bar.
         """
-        c = math.cos(psi + alpha)
-        s = math.sin(psi + alpha)
-        sp = math.sin(psi)
-        sa = math.sin(alpha)
-        ca = math.cos(alpha)
-        inv_b = 1.0 / (self._k_c2 * c * c - self._m_w * self._I_b)
-        rel_db = -2.0 * self._k_c2 * c * s * inv_b  # B-bar' / B-bar
-        w2 = psi_dot * psi_dot
-        sigma = self._f2_slope_sign
-        n1 = self._a1 * sp * c + self._a2 * sa - self._a3 * w2 * s
-        dn1 = -self._a1 * sp * s + self._a2 * ca - self._a3 * w2 * c
-        n2 = self._k_c2 * w2 * s * c - self._b2 * sp + sigma * self._b3 * sa * c
-        dn2 = self._k_c2 * w2 * (c * c - s * s) + sigma * self._b3 * (ca * c - sa * s)
-        n11 = -2.0 * (self._g11_0 + self._g11_c * c)
-        dn11 = 2.0 * self._g11_c * s
-        n21 = self._g21_scale * (self._g21_c * c + self._m_w)
-        dn21 = -self._g21_scale * self._g21_c * s
-        return (
-            n1 * inv_b,
-            n2 * inv_b,
-            n11 * inv_b,
-            n21 * inv_b,
-            self.g32,
-            (dn1 - n1 * rel_db) * inv_b,
-            (dn2 - n2 * rel_db) * inv_b,
-            (dn11 - n11 * rel_db) * inv_b,
-            (dn21 - n21 * rel_db) * inv_b,
+        return kernels.model_terms_and_alpha_terms(
+            self._constants, float(psi), float(psi_dot), float(alpha)
         )
 
     # ----------------------------------------------------------------------------------------
@@ -207,17 +208,21 @@ class PlantModel:
 
     def static_residual(self, psi: float, alpha: float) -> float:
         """f1 g21 - f2 g11 at rest: zero where one C_psi holds both rows of eq. (1) at rest."""
-        f1, f2, g11, g21, _ = self.terms(psi, 0.0, alpha)
-        return f1 * g21 - f2 * g11
+        return kernels.static_residual(self._constants, float(psi), float(alpha))
 
     def equilibrium_pitch(self, alpha: float) -> float:
         """Exact static equilibrium pitch psi_eq [rad] of this model on slope alpha [rad].
 
-        At rest (x'' = psi'' = 0, psi' = 0) one torque must cancel both rows of eq. (1).
+        At rest (x'' = psi'' = 0, psi' = 0) one torque must cancel both rows of eq. (1): the
+        derived model has a closed form, the paper's a root of :meth:`static_residual`.
+
+        Raises:
+            ValueError: if no equilibrium lies within 0.5 rad of the derived model's.
         """
-        guess = physical_equilibrium_pitch(self.params, alpha)
-        lo, hi = guess - 0.5, guess + 0.5
-        return float(brentq(self.static_residual, lo, hi, args=(alpha,), xtol=1e-14))
+        psi = kernels.equilibrium_pitch(self._constants, float(alpha))
+        if math.isnan(psi):
+            raise ValueError(f"no static equilibrium of the {self.name} model at alpha = {alpha}")
+        return psi
 
     def equilibrium_torque(self, psi: float, alpha: float) -> float:
         """C_psi [N m] that holds the robot at rest at pitch psi on slope alpha (row 1)."""
@@ -230,12 +235,10 @@ class PhysicalModel(PlantModel):
 
     name = "physical"
     _f2_slope_sign = -1.0
+    _closed_form_equilibrium = True
 
     def _g21_scale_factor(self) -> float:
         return 2.0
-
-    def equilibrium_pitch(self, alpha: float) -> float:
-        return physical_equilibrium_pitch(self.params, alpha)
 
 
 class PaperModel(PlantModel):
@@ -243,6 +246,7 @@ class PaperModel(PlantModel):
 
     name = "paper"
     _f2_slope_sign = 1.0
+    _closed_form_equilibrium = False
 
     def _g21_scale_factor(self) -> float:
         return -2.0 / self.params.R
@@ -253,17 +257,12 @@ def physical_equilibrium_pitch(params: RobotParameters, alpha: float) -> float:
 
     Moments about the axle: M_p g L sin(psi) = wheel torque = (M_p + 2 M_r) g R sin(alpha).
     """
-    ratio = (params.M_p + 2 * params.M_r) * params.R * math.sin(alpha) / (params.M_p * params.L)
-    return math.asin(max(-1.0, min(1.0, ratio)))
+    return kernels.derived_equilibrium_pitch(PhysicalModel(params).constants, float(alpha))
 
 
 def paper_equilibrium_pitch(params: RobotParameters, alpha: float) -> float:
     """psi_eq of eq. (18) [rad], as printed (after [31])."""
-    p = params
-    sa = math.sin(alpha)
-    return math.acos(-p.M_r * p.R * sa / p.M_p) - math.acos(
-        p.R * sa / math.sqrt(p.R**2 * sa**2 + p.L**2)
-    )
+    return kernels.paper_equilibrium_pitch(PhysicalModel(params).constants, float(alpha))
 
 
 MODELS: dict[str, type[PlantModel]] = {"physical": PhysicalModel, "paper": PaperModel}

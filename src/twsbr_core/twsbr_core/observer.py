@@ -14,7 +14,8 @@ with x~ = xh - x (so C x~ = xh1 - y), Delta = diag(I3, I3 / theta) and S-bar the
 Discretization: between two measurements (any spacing) the observer ODE is integrated with
 fixed-step RK4 substeps no longer than ``max_substep``; the measurement is interpolated
 linearly between the two samples and the input held (zero-order hold), so an irregular or
-missing sample only lengthens one interval.
+missing sample only lengthens one interval. The right-hand side and the RK4 substeps are
+:func:`twsbr_core.kernels.adaptive_observer_integrate` (the same code the batch loop runs).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from . import kernels
 from .models import PlantModel
 from .prolongation import ProlongationBounds
 
@@ -196,16 +198,28 @@ class AdaptiveObserver(SampledObserver):
         expected = np.vstack([self._l1 * np.eye(3), self._l2 * np.eye(3)])
         if not np.allclose(gain, expected, atol=1e-9):
             raise RuntimeError("S-bar^-1 C^T lacks the block structure observer (7) relies on")
+        self._gains = self.gains
+        self._bounds = self.config.bounds.as_array()
         self.reset()
+        kernels.warm_up()
 
     # --------------------------------------------------------------------------------------
-    def _reset_state(self) -> None:
+    @property
+    def gains(self) -> np.ndarray:
+        """[theta, k, l1, l2, p_max]: the gains of ``kernels.adaptive_observer_integrate``."""
         cfg = self.config
-        # z = [xh (6), Y (6), P, rho-hat]
-        self._z = [*cfg.initial_estimate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cfg.p0, cfg.initial_alpha]
+        return np.array([cfg.theta, cfg.output_gain, self._l1, self._l2, cfg.p_max])
+
+    def initial_state(self) -> np.ndarray:
+        """z(0) = [xh(0) (6), Y(0) = 0 (6), P(0), rho-hat(0)] (SI)."""
+        cfg = self.config
+        return np.array([*cfg.initial_estimate, *(0.0,) * 6, cfg.p0, cfg.initial_alpha])
+
+    def _reset_state(self) -> None:
+        self._z = self.initial_state()
 
     def estimate(self) -> Estimate:
-        z = self._z
+        z = self._z.tolist()
         return Estimate(
             time=self._time if self._time is not None else math.nan,
             state=tuple(z[:6]),
@@ -214,64 +228,7 @@ class AdaptiveObserver(SampledObserver):
         )
 
     def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
-        u0, u1 = control
-        h = interval / steps
-        dy = tuple((b - a) / interval for a, b in zip(y_prev, y, strict=True))
-        z = self._z
-        alpha_bound = self.config.bounds.alpha
-        p_max = self.config.p_max
-        for i in range(steps):
-            z = self._rk4(z, i * h, h, y_prev, dy, u0, u1)
-            # Safeguards (see ObserverConfig): P in (0, p_max], alpha-hat projected on Theta.
-            z[12] = min(z[12], p_max)
-            z[13] = max(-alpha_bound, min(alpha_bound, z[13]))
-        self._z = z
-
-    # --------------------------------------------------------------------------------------
-    def _rk4(self, z, tau, h, y0, dy, u0, u1):  # noqa: ANN001, ANN202 (hot path, plain lists)
-        f = self._rhs
-        k1 = f(z, tau, y0, dy, u0, u1)
-        z2 = [a + 0.5 * h * b for a, b in zip(z, k1, strict=True)]
-        k2 = f(z2, tau + 0.5 * h, y0, dy, u0, u1)
-        z3 = [a + 0.5 * h * b for a, b in zip(z, k2, strict=True)]
-        k3 = f(z3, tau + 0.5 * h, y0, dy, u0, u1)
-        z4 = [a + h * b for a, b in zip(z, k3, strict=True)]
-        k4 = f(z4, tau + h, y0, dy, u0, u1)
-        h6 = h / 6.0
-        return [
-            a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            for a, b1, b2, b3, b4 in zip(z, k1, k2, k3, k4, strict=True)
-        ]
-
-    def _rhs(self, z, tau, y0, dy, u0, u1):  # noqa: ANN001, ANN202
-        """Right-hand side of (7) written out for S^-1 C^T = [l1 I; l2 I], K = k I."""
-        theta = self.config.theta
-        k = self.config.output_gain
-        l1, l2 = self._l1, self._l2
-        x0, x1, x2, v0, v1, v2, y_0, y_1, y_2, y_3, y_4, y_5, p, rho = z
-        psi_s, w_s, rho_s, drho = self.config.bounds.saturate(x1, v1, rho)
-        f1, f2, g11, g21, g32, df1, df2, dg11, dg21 = self.model.terms_and_alpha_terms(
-            psi_s, w_s, rho_s
-        )
-        # Output error C x~ = xh1 - y(t), with y linear between the two samples; times K.
-        e0 = k * (x0 - (y0[0] + dy[0] * tau))
-        e1 = k * (x1 - (y0[1] + dy[1] * tau))
-        e2 = k * (x2 - (y0[2] + dy[2] * tau))
-        pq = p * (y_0 * e0 + y_1 * e1 + y_2 * e2)  # P Y^T C^T K C x~
-        theta2 = theta * theta
-        return [
-            v0 - theta * (l1 * e0 + y_0 * pq),
-            v1 - theta * (l1 * e1 + y_1 * pq),
-            v2 - theta * (l1 * e2 + y_2 * pq),
-            f1 + g11 * u0 - theta2 * (l2 * e0 + y_3 * pq),
-            f2 + g21 * u0 - theta2 * (l2 * e1 + y_4 * pq),
-            g32 * u1 - theta2 * (l2 * e2 + y_5 * pq),
-            theta * (y_3 - l1 * y_0),
-            theta * (y_4 - l1 * y_1),
-            theta * (y_5 - l1 * y_2),
-            -theta * l2 * y_0 + (df1 + dg11 * u0) * drho / theta,
-            -theta * l2 * y_1 + (df2 + dg21 * u0) * drho / theta,
-            -theta * l2 * y_2,
-            theta * p * (1.0 - p * (y_0 * y_0 + y_1 * y_1 + y_2 * y_2)),
-            -theta * pq,
-        ]
+        kernels.adaptive_observer_integrate(
+            self.model.constants, self._gains, self._bounds, self._z, interval, steps,
+            *y_prev, *y, *control,
+        )  # fmt: skip

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .models import PlantModel, merge_torques
+from . import kernels
+from .models import PlantModel
 
 
 @dataclass(frozen=True)
@@ -50,25 +51,13 @@ class SlopeProfile:
                     f"slope change at {b.time} s starts before the one at {a.time} ends"
                 )
 
-    def __call__(self, time: float) -> float:
-        value = self.initial
-        for change in self.changes:
-            if time < change.time:
-                break
-            if change.duration > 0 and time < change.time + change.duration:
-                return value + (change.value - value) * (time - change.time) / change.duration
-            value = change.value
-        return value
+    def changes_array(self) -> np.ndarray:
+        """The changes as rows (time [s], value [rad], duration [s]), shape (n, 3)."""
+        rows = [(c.time, c.value, c.duration) for c in self.changes]
+        return np.array(rows, dtype=float).reshape(-1, 3)
 
-    def constant_over(self, start: float, stop: float) -> float | None:
-        """alpha if it does not change on [start, stop] [s], else None (a fast path)."""
-        for change in self.changes:
-            if change.duration == 0.0:
-                if start < change.time <= stop:
-                    return None
-            elif change.time < stop and change.time + change.duration > start:
-                return None
-        return self(start)
+    def __call__(self, time: float) -> float:
+        return kernels.slope_at(float(self.initial), self.changes_array(), float(time))
 
     def settled_times(self) -> list[float]:
         """Times [s] at which each change is complete (where alpha stops moving)."""
@@ -105,11 +94,13 @@ class Disturbance:
     def __init__(self, terms: Sequence[Sinusoid] = ()) -> None:
         self.terms = tuple(terms)
 
+    def as_array(self) -> np.ndarray:
+        """Rows (channel, amplitude, frequency [rad/s], phase [rad]), shape (n, 4)."""
+        rows = [(s.channel, s.amplitude, s.frequency, s.phase) for s in self.terms]
+        return np.array(rows, dtype=float).reshape(-1, 4)
+
     def __call__(self, time: float) -> tuple[float, float, float]:
-        d = [0.0, 0.0, 0.0]
-        for term in self.terms:
-            d[term.channel] += term.amplitude * math.sin(term.frequency * time + term.phase)
-        return d[0], d[1], d[2]
+        return kernels.disturbance_at(self.as_array(), float(time))
 
 
 class MeasurementNoise:
@@ -127,10 +118,16 @@ class MeasurementNoise:
         self._rng = np.random.default_rng(seed)
 
     def sample(self, period: float) -> tuple[float, float, float]:
-        if self.power == 0.0:
-            return 0.0, 0.0, 0.0
-        n = self._rng.normal(0.0, math.sqrt(self.power / period), 3)
+        """One draw (x, psi, delta) for a sample every ``period`` [s]."""
+        n = self.block(1, period)[0]
         return float(n[0]), float(n[1]), float(n[2])
+
+    def block(self, count: int, period: float) -> np.ndarray:
+        """The next ``count`` draws at once, shape (count, 3): the same numbers, in the same
+        order, as ``count`` calls of :meth:`sample`. Zero noise draws nothing."""
+        if self.power == 0.0:
+            return np.zeros((count, 3))
+        return self._rng.normal(0.0, math.sqrt(self.power / period), (count, 3))
 
 
 class PlantSimulator:
@@ -164,63 +161,41 @@ class PlantSimulator:
         self.noise = noise or MeasurementNoise()
         self.step = step
         self.time = 0.0
-        self.state = [float(v) for v in initial_state]
+        self._state = np.array(initial_state, dtype=float)
+        self._slope_changes = slope.changes_array()
+        self._disturbance_terms = self.disturbance.as_array()
+        kernels.warm_up()
+
+    @property
+    def state(self) -> list[float]:
+        """[x, psi, delta, x', psi', delta'] now (SI), as Python floats."""
+        return self._state.tolist()
+
+    @state.setter
+    def state(self, value: Sequence[float]) -> None:
+        self._state = np.array(value, dtype=float)
 
     @property
     def alpha(self) -> float:
         """True slope [rad] now."""
-        return self.slope(self.time)
+        return kernels.slope_at(float(self.slope.initial), self._slope_changes, float(self.time))
 
     def measure(self, period: float) -> tuple[float, float, float]:
         """Noisy positions y = [x, psi, delta] (m, rad, rad) now; ``period`` is the sample time."""
         n = self.noise.sample(period)
-        s = self.state
-        return s[0] + n[0], s[1] + n[1], s[2] + n[2]
+        s = self._state
+        return float(s[0]) + n[0], float(s[1]) + n[1], float(s[2]) + n[2]
 
     def advance(self, duration: float, c_left: float, c_right: float) -> None:
-        """Integrate ``duration`` [s] with wheel torques (C_L, C_R) [N m] held (RK4)."""
-        if duration <= 0:
-            return
-        c_psi, c_delta = merge_torques(c_left, c_right)
-        steps = max(1, math.ceil(duration / self.step - 1e-9))
-        h = duration / steps
-        t0 = self.time
-        s = self.state
-        constant_alpha = self.slope.constant_over(t0, t0 + duration)
-        slope, disturbance, terms = self.slope, self.disturbance, self.model.terms
-        # Shared by consecutive steps: the end of one is the start of the next.
-        a_end = constant_alpha if constant_alpha is not None else slope(t0)
-        d_end = disturbance(t0)
+        """Integrate ``duration`` [s] with wheel torques (C_L, C_R) [N m] held (RK4).
 
-        def acc(psi: float, w: float, alpha: float, d: tuple[float, float, float]):  # noqa: ANN202
-            f1, f2, g11, g21, g32 = terms(psi, w, alpha)
-            return f1 + g11 * c_psi + d[0], f2 + g21 * c_psi + d[1], g32 * c_delta + d[2]
-
-        # RK4 written out on the six scalars (x1' = x2 makes half of each stage trivial).
-        x, p, q, v, w, r = s
-        hh, h6 = 0.5 * h, h / 6.0
-        for i in range(steps):
-            t = t0 + i * h
-            a0, d0 = a_end, d_end
-            t_mid, t_end = t + hh, t + h
-            if constant_alpha is None:
-                a_mid, a_end = slope(t_mid), slope(t_end)
-            else:
-                a_mid = a_end = constant_alpha
-            d_mid, d_end = disturbance(t_mid), disturbance(t_end)
-            ax1, ap1, aq1 = acc(p, w, a0, d0)
-            v2, w2, r2 = v + hh * ax1, w + hh * ap1, r + hh * aq1
-            ax2, ap2, aq2 = acc(p + hh * w, w2, a_mid, d_mid)
-            v3, w3, r3 = v + hh * ax2, w + hh * ap2, r + hh * aq2
-            ax3, ap3, aq3 = acc(p + hh * w2, w3, a_mid, d_mid)
-            v4, w4, r4 = v + h * ax3, w + h * ap3, r + h * aq3
-            ax4, ap4, aq4 = acc(p + h * w3, w4, a_end, d_end)
-            x += h6 * (v + 2.0 * (v2 + v3) + v4)
-            p += h6 * (w + 2.0 * (w2 + w3) + w4)
-            q += h6 * (r + 2.0 * (r2 + r3) + r4)
-            v += h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4)
-            w += h6 * (ap1 + 2.0 * (ap2 + ap3) + ap4)
-            r += h6 * (aq1 + 2.0 * (aq2 + aq3) + aq4)
-        s = [x, p, q, v, w, r]
-        self.state = s
-        self.time = t0 + duration
+        The interval is split evenly into steps no longer than ``step``
+        (:func:`twsbr_core.kernels.plant_advance`).
+        """
+        kernels.plant_advance(
+            self.model.constants, self._state, float(self.time), float(duration),
+            float(c_left), float(c_right), float(self.step),
+            self.slope.initial, self._slope_changes, self._disturbance_terms,
+        )  # fmt: skip
+        if duration > 0:
+            self.time = self.time + duration

@@ -10,6 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from . import kernels
+
 
 def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float, float]:
     """Smooth saturation into the open interval (-bound, bound) and its derivative.
@@ -20,12 +24,7 @@ def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float,
     Returns:
         (sigma(value), d sigma / d value).
     """
-    knee = bound - margin
-    magnitude = abs(value)
-    if magnitude <= knee:
-        return value, 1.0
-    t = math.tanh((magnitude - knee) / margin)
-    return math.copysign(knee + margin * t, value), 1.0 - t * t
+    return kernels.smooth_saturation(float(value), float(bound), float(margin))
 
 
 @dataclass(frozen=True)
@@ -52,15 +51,12 @@ class ProlongationBounds:
         if not 0.0 < self.margin < 1.0:
             raise ValueError("prolongation 'margin' must be in (0, 1)")
 
+    def as_array(self) -> np.ndarray:
+        """[psi, psi_dot, alpha, margin], the vector the kernels take (``kernels.PB_*``)."""
+        return np.array([self.psi, self.psi_dot, self.alpha, self.margin])
+
     def saturate(
         self, psi: float, psi_dot: float, alpha: float
     ) -> tuple[float, float, float, float]:
         """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
-        knee = 1.0 - self.margin
-        inside = abs(psi) <= knee * self.psi and abs(psi_dot) <= knee * self.psi_dot
-        if inside and abs(alpha) <= knee * self.alpha:
-            return psi, psi_dot, alpha, 1.0  # inside X x Theta: the identity
-        psi_s, _ = smooth_saturation(psi, self.psi, self.margin * self.psi)
-        psi_dot_s, _ = smooth_saturation(psi_dot, self.psi_dot, self.margin * self.psi_dot)
-        alpha_s, dalpha = smooth_saturation(alpha, self.alpha, self.margin * self.alpha)
-        return psi_s, psi_dot_s, alpha_s, dalpha
+        return kernels.saturate(self.as_array(), float(psi), float(psi_dot), float(alpha))

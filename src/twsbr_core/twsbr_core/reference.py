@@ -11,7 +11,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .models import PlantModel, paper_equilibrium_pitch
+import numpy as np
+
+from . import kernels
+from .models import PlantModel
 
 PSI_REFERENCE_MODES = ("exact", "paper")
 
@@ -60,22 +63,14 @@ class TrapezoidalMove:
 
     def sample(self, time: float) -> tuple[float, float, float]:
         """(position, velocity, acceleration) of the move at ``time``, relative to its start."""
-        ramp, cruise, peak = self._shape
-        a = self.max_acceleration
-        sign = 1.0 if self.distance >= 0 else -1.0
-        t = time - self.start
-        if t <= 0:
-            return 0.0, 0.0, 0.0
-        if t < ramp:
-            return sign * 0.5 * a * t * t, sign * a * t, sign * a
-        d_ramp = 0.5 * a * ramp * ramp
-        if t < ramp + cruise:
-            return sign * (d_ramp + peak * (t - ramp)), sign * peak, 0.0
-        t_down = t - ramp - cruise
-        if t_down < ramp:
-            position = d_ramp + peak * cruise + peak * t_down - 0.5 * a * t_down * t_down
-            return sign * position, sign * (peak - a * t_down), -sign * a
-        return self.distance, 0.0, 0.0
+        return kernels.move_sample(
+            float(self.start), float(self.distance), float(self.max_speed),
+            float(self.max_acceleration), float(time),
+        )  # fmt: skip
+
+    def as_row(self) -> tuple[float, float, float, float]:
+        """(start, distance, max_speed, max_acceleration): a row of :meth:`Profile.moves_array`."""
+        return self.start, self.distance, self.max_speed, self.max_acceleration
 
 
 @dataclass(frozen=True)
@@ -85,15 +80,13 @@ class Profile:
     initial: float = 0.0
     moves: tuple[TrapezoidalMove, ...] = ()
 
+    def moves_array(self) -> np.ndarray:
+        """The moves as rows (start [s], distance, max speed, max acceleration), shape (n, 4)."""
+        return np.array([m.as_row() for m in self.moves], dtype=float).reshape(-1, 4)
+
     def sample(self, time: float) -> tuple[float, float, float]:
         """(value, rate, acceleration) at ``time`` [s]."""
-        position, velocity, acceleration = self.initial, 0.0, 0.0
-        for move in self.moves:
-            p, v, a = move.sample(time)
-            position += p
-            velocity += v
-            acceleration += a
-        return position, velocity, acceleration
+        return kernels.profile_sample(float(self.initial), self.moves_array(), float(time))
 
 
 @dataclass(frozen=True)
@@ -108,6 +101,16 @@ class ReferenceSample:
     x: tuple[float, float, float]
     psi: tuple[float, float, float]
     delta: tuple[float, float, float]
+
+    def as_vector(self) -> np.ndarray:
+        """(x_r, x_r', x_r'', psi_ref, psi_ref', psi_ref'', delta_r, delta_r', delta_r'') (9,)."""
+        return np.array([*self.x, *self.psi, *self.delta])
+
+    @classmethod
+    def from_vector(cls, time: float, vector: Sequence[float]) -> ReferenceSample:
+        """Inverse of :meth:`as_vector`."""
+        v = [float(x) for x in vector]
+        return cls(time, (v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]))
 
     def as_rows(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
         """(positions, rates, accelerations), each ordered [x, psi, delta]."""
@@ -141,18 +144,22 @@ class ReferenceGenerator:
         self.delta_profile = delta_profile
         self.psi_mode = psi_mode
         self.alpha_limit = alpha_limit
+        self._x_moves = x_profile.moves_array()
+        self._delta_moves = delta_profile.moves_array()
+        kernels.warm_up()
 
     def psi_reference(self, alpha_hat: float) -> float:
         """psi_ref [rad] for slope estimate ``alpha_hat`` [rad]."""
-        alpha = max(-self.alpha_limit, min(self.alpha_limit, alpha_hat))
-        if self.psi_mode == "paper":
-            return paper_equilibrium_pitch(self.model.params, alpha)
-        return self.model.equilibrium_pitch(alpha)
+        return kernels.psi_reference(
+            self.model.constants, self.psi_mode == "paper", float(self.alpha_limit),
+            float(alpha_hat),
+        )  # fmt: skip
 
     def sample(self, time: float, alpha_hat: float) -> ReferenceSample:
-        return ReferenceSample(
-            time=time,
-            x=self.x_profile.sample(time),
-            psi=(self.psi_reference(alpha_hat), 0.0, 0.0),
-            delta=self.delta_profile.sample(time),
-        )
+        out = np.empty(9)
+        kernels.reference_sample(
+            self.model.constants, self.psi_mode == "paper", float(self.alpha_limit),
+            float(self.x_profile.initial), self._x_moves, float(self.delta_profile.initial),
+            self._delta_moves, float(time), float(alpha_hat), out,
+        )  # fmt: skip
+        return ReferenceSample.from_vector(time, out)

@@ -12,7 +12,6 @@ One control sample k at t_k = k / rate does, in this order (the ROS graph does t
 from __future__ import annotations
 
 import math
-import time as wallclock
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -25,7 +24,6 @@ from .observer import AdaptiveObserver, Estimate
 from .plant import Disturbance, MeasurementNoise, PlantSimulator
 from .reference import ReferenceGenerator, ReferenceSample
 from .scenario import Scenario
-from .timebase import period_ns, time_from_ns
 
 #: |psi| above this [rad] counts as a fall (the simulation stops there).
 FALL_PITCH = 1.0
@@ -120,35 +118,12 @@ class SimulationResult:
 def simulate(
     scenario: Scenario, progress: Callable[[float], None] | None = None
 ) -> SimulationResult:
-    """Run ``scenario`` offline; ``progress(fraction)`` is called about 100 times."""
-    start = wallclock.perf_counter()
-    plant = build_plant(scenario)
-    observer = build_observer(scenario)
-    reference = build_reference(scenario)
-    controller = build_controller(scenario)
-    step_ns = period_ns(scenario.control_rate)
-    period = time_from_ns(step_ns)
-    n_samples = int(math.floor(scenario.duration / period + 1e-9)) + 1
-    rows = np.full((n_samples, len(COLUMNS)), np.nan)
-    report_every = max(1, n_samples // 100)
-    control = (0.0, 0.0)
-    fell = False
-    k = 0
-    for k in range(n_samples):
-        t = time_from_ns(k * step_ns)
-        plant.time = t  # exact sample times; no drift from summing periods
-        y = plant.measure(period)
-        estimate = observer.update(t, y, control)
-        ref = reference.sample(t, estimate.alpha)
-        command = controller.compute(estimate.state, estimate.alpha, ref)
-        control = (command.c_psi, command.c_delta)
-        rows[k] = sample_row(t, plant.state, plant.alpha, y, estimate, ref, command)
-        if abs(plant.state[1]) > FALL_PITCH or not all(math.isfinite(v) for v in plant.state):
-            fell = True
-            break
-        plant.advance(time_from_ns((k + 1) * step_ns) - t, command.c_left, command.c_right)
-        if progress is not None and k % report_every == 0:
-            progress(k / n_samples)
-    if progress is not None:
-        progress(1.0)
-    return SimulationResult(scenario, rows[: k + 1], fell, wallclock.perf_counter() - start)
+    """Run ``scenario`` offline; ``progress(fraction)`` is called about 100 times.
+
+    The loop of the module docstring, compiled: a batch of one robot
+    (:func:`twsbr_core.batch.simulate_batch`).
+    """
+    from .batch import simulate_batch  # batch builds on this module
+
+    segments = 100 if progress is not None else 1
+    return next(iter(simulate_batch([scenario], progress, chunk_size=1, segments=segments)))
