@@ -57,9 +57,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-SCENARIO = "paper_scenario_1"
+SCENARIO = 'paper_scenario_1'
 #: Scenario of the real-time runs (paper_scenario_1 started upright; see the file).
-REALTIME_SCENARIO = Path(__file__).resolve().with_name("realtime_upright.yaml")
+REALTIME_SCENARIO = Path(__file__).resolve().with_name('realtime_upright.yaml')
 LOCKSTEP_S = 20.0
 LOCKSTEP_RATE_HZ = 200.0
 TARGET_STEPS_S = 1000.0
@@ -68,22 +68,22 @@ LOCKSTEP_REPEATS = 3
 REALTIME_S = 30.0
 #: Real-time runs: (label, TWSBR_EXECUTOR, rate [Hz], simulated/wall seconds).
 REALTIME_RUNS = (
-    ("events", "events", 1000.0, REALTIME_S),
-    ("single", "single", 1000.0, REALTIME_S),
-    ("events", "events", 500.0, 20.0),
-    ("single", "single", 500.0, 20.0),
+    ('events', 'events', 1000.0, REALTIME_S),
+    ('single', 'single', 1000.0, REALTIME_S),
+    ('events', 'events', 500.0, 20.0),
+    ('single', 'single', 500.0, 20.0),
 )
 DEADLINE_NS = 1_000_000
 TARGET_P99_NS = 1_000_000
 NODES = (
-    ("observer", "twsbr_observer.observer_node"),
-    ("reference", "twsbr_reference.reference_node"),
-    ("controller", "twsbr_controller.controller_node"),
+    ('observer', 'twsbr_observer.observer_node'),
+    ('reference', 'twsbr_reference.reference_node'),
+    ('controller', 'twsbr_controller.controller_node'),
 )
-STEPS_RE = re.compile(r"(\d+) samples, t = [\d.]+ s, wall ([\d.]+) s \((\d+) steps/s\)")
+STEPS_RE = re.compile(r'(\d+) samples, t = [\d.]+ s, wall ([\d.]+) s \((\d+) steps/s\)')
 #: Domain IDs of the bench (the tests take 1..100 from the same lock directory).
 DOMAIN_RANGE = range(101, 201)
-_LOCK_DIR = Path(tempfile.gettempdir()) / "twsbr-ros-domain-locks"
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'twsbr-ros-domain-locks'
 
 
 def reserve_domain_id() -> tuple[int, int]:
@@ -93,20 +93,20 @@ def reserve_domain_id() -> tuple[int, int]:
     start = os.getpid() % span
     for i in range(span):
         domain = DOMAIN_RANGE[(start + i) % span]
-        fd = os.open(_LOCK_DIR / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        fd = os.open(_LOCK_DIR / f'{domain}.lock', os.O_CREAT | os.O_RDWR, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(fd)
             continue
         return domain, fd
-    raise RuntimeError("no free ROS domain id")
+    raise RuntimeError('no free ROS domain id')
 
 
 def _param(name: str, value: object) -> list[str]:
     if isinstance(value, bool):
-        value = "true" if value else "false"
-    return ["-p", f"{name}:={value}"]
+        value = 'true' if value else 'false'
+    return ['-p', f'{name}:={value}']
 
 
 def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
@@ -123,18 +123,18 @@ def _sim_result(stderr: str) -> tuple[int, float, float]:
     """(samples, wall [s], steps/s) from the simulator's final log line."""
     m = STEPS_RE.search(stderr)
     if m is None:
-        raise RuntimeError("no final simulator line in:\n" + stderr[-3000:])
+        raise RuntimeError('no final simulator line in:\n' + stderr[-3000:])
     samples, wall = int(m.group(1)), float(m.group(2))
     return samples, wall, samples / wall
 
 
-_TCK = os.sysconf("SC_CLK_TCK")
+_TCK = os.sysconf('SC_CLK_TCK')
 
 
 def _cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process (all its threads) so far."""
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     except OSError:
         return math.nan
     return (int(fields[11]) + int(fields[12])) / _TCK
@@ -148,19 +148,14 @@ class GraphRun:
     cpu_s: dict[str, float]
 
 
-def run_graph(
-    env: dict[str, str], sim_params: list[str], common: list[str], timeout: float
-) -> GraphRun:
+def run_graph(env: dict[str, str], sim_params: list[str], common: list[str],
+              timeout: float) -> GraphRun:
     """Start the three downstream nodes and the simulator; wait for the simulator to exit."""
     py = sys.executable
     procs = {
-        name: subprocess.Popen(
-            [py, "-m", module, "--ros-args", *common],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
+        name: subprocess.Popen([py, '-m', module, '--ros-args', *common], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
         for name, module in NODES
     }
     lines: list[str] = []
@@ -168,30 +163,27 @@ def run_graph(
     end: dict[str, float] = {}
     try:
         sim = subprocess.Popen(
-            [py, "-m", "twsbr_sim.sim_node", "--ros-args", *common, *sim_params],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
+            [py, '-m', 'twsbr_sim.sim_node', '--ros-args', *common, *sim_params],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
             start_new_session=True,
         )
-        procs["sim"] = sim
+        procs['sim'] = sim
         timer = threading.Timer(timeout, sim.kill)
         timer.start()
         assert sim.stderr is not None
         for line in sim.stderr:
             lines.append(line)
-            if "graph connected" in line:
+            if 'graph connected' in line:
                 start = {n: _cpu_s(p.pid) for n, p in procs.items()}
-            elif "steps/s" in line:
+            elif 'steps/s' in line:
                 end = {n: _cpu_s(p.pid) for n, p in procs.items()}
         sim.wait()
         timer.cancel()
     finally:
         _stop(list(procs.values()))
-    stderr = "".join(lines)
+    stderr = ''.join(lines)
     if sim.returncode != 0:
-        raise RuntimeError(f"sim exited {sim.returncode}:\n{stderr[-3000:]}")
+        raise RuntimeError(f'sim exited {sim.returncode}:\n{stderr[-3000:]}')
     cpu = {n: end[n] - start[n] for n in procs} if start and end else {}
     return GraphRun(stderr, cpu)
 
@@ -206,13 +198,9 @@ class Lockstep:
 
 def lockstep(env: dict[str, str]) -> Lockstep:
     """Four processes, no recorder."""
-    common = _param("scenario", SCENARIO) + _param("use_sim_time", True)
-    sim = (
-        _param("mode", "lockstep")
-        + _param("wait_for_monitor", False)
-        + _param("duration", LOCKSTEP_S)
-        + _param("rate_hz", LOCKSTEP_RATE_HZ)
-    )
+    common = _param('scenario', SCENARIO) + _param('use_sim_time', True)
+    sim = (_param('mode', 'lockstep') + _param('wait_for_monitor', False)
+           + _param('duration', LOCKSTEP_S) + _param('rate_hz', LOCKSTEP_RATE_HZ))
     run = run_graph(env, sim, common, timeout=120)
     n, wall, rate = _sim_result(run.stderr)
     return Lockstep(n, wall, rate, {k: 1e6 * v / n for k, v in run.cpu_s.items()})
@@ -220,29 +208,14 @@ def lockstep(env: dict[str, str]) -> Lockstep:
 
 def lockstep_launcher(env: dict[str, str], out: Path) -> tuple[int, float, float, float | None]:
     """``twsbr-launch`` (with its monitor): (samples, wall, sim steps/s, monitor steps/s)."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "twsbr_bringup.launch",
-        "--scenario",
-        SCENARIO,
-        "--mode",
-        "lockstep",
-        "--duration",
-        str(LOCKSTEP_S),
-        "--rate",
-        str(LOCKSTEP_RATE_HZ),
-        "--no-figures",
-        "--timeout",
-        "120",
-        "--out",
-        str(out),
-    ]
+    cmd = [sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', SCENARIO,
+           '--mode', 'lockstep', '--duration', str(LOCKSTEP_S), '--rate', str(LOCKSTEP_RATE_HZ),
+           '--no-figures', '--timeout', '120', '--out', str(out)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=150)
     if proc.returncode != 0:
-        raise RuntimeError(f"twsbr-launch exited {proc.returncode}:\n{proc.stderr[-3000:]}")
-    metrics = json.loads((out / "metrics.json").read_text())
-    return (*_sim_result(proc.stderr), metrics.get("steps_per_second"))
+        raise RuntimeError(f'twsbr-launch exited {proc.returncode}:\n{proc.stderr[-3000:]}')
+    metrics = json.loads((out / 'metrics.json').read_text())
+    return (*_sim_result(proc.stderr), metrics.get('steps_per_second'))
 
 
 # ----------------------------------------------------------------------------------------
@@ -274,9 +247,8 @@ def _percentile(sorted_values: list[int], q: float) -> float:
     return float(sorted_values[i])
 
 
-def realtime(
-    env: dict[str, str], label: str, executor: str, rate_hz: float, seconds: float
-) -> Latency:
+def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
+             seconds: float) -> Latency:
     """The graph in real-time mode, observed by an in-process probe node."""
     import rclpy
     from rclpy.context import Context
@@ -293,19 +265,17 @@ def realtime(
     effort: dict[int, int] = {}
     clock = time.perf_counter_ns
     context = Context()
-    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
-    node = Node("twsbr_bench_probe", context=context)
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = Node('twsbr_bench_probe', context=context)
     # Only for the simulator's start-up barrier (wait_for_monitor counts a recorder on these
     # topics, so no sample is published before the probe is matched); destroyed at the first
     # measurement, so they cost nothing while measuring.
     barrier = [
         node.create_subscription(msg_type, topic, lambda msg: None, DATA_QOS)
-        for msg_type, topic in (
-            (JointState, topics.GROUND_TRUTH_STATE),
-            (JointState, topics.ESTIMATED_STATE),
-            (JointState, topics.ESTIMATED_SLOPE),
-            (JointTrajectory, topics.REFERENCE),
-        )
+        for msg_type, topic in ((JointState, topics.GROUND_TRUTH_STATE),
+                                (JointState, topics.ESTIMATED_STATE),
+                                (JointState, topics.ESTIMATED_SLOPE),
+                                (JointTrajectory, topics.REFERENCE))
     ]
 
     def on_meas(msg: JointState) -> None:
@@ -322,19 +292,16 @@ def realtime(
 
     node.create_subscription(JointState, topics.MEASURED_POSITIONS, on_meas, DATA_QOS)
     node.create_subscription(JointState, topics.CONTROL_EFFORT, on_effort, DATA_QOS)
-    spin_exec = make_executor(context, "events")  # the probe's own: always the EventsExecutor
+    spin_exec = make_executor(context, 'events')  # the probe's own: always the EventsExecutor
     spin_exec.add_node(node)
     stopped = Future()
-    spinner = threading.Thread(target=spin_until, args=(spin_exec, stopped, context), daemon=True)
+    spinner = threading.Thread(target=spin_until, args=(spin_exec, stopped, context),
+                               daemon=True)
     spinner.start()
     node_env = dict(env, TWSBR_EXECUTOR=executor)
-    common = _param("scenario", REALTIME_SCENARIO)
-    sim = (
-        _param("mode", "realtime")
-        + _param("rate_hz", rate_hz)
-        + _param("duration", seconds)
-        + _param("wait_for_monitor", True)
-    )
+    common = _param('scenario', REALTIME_SCENARIO)
+    sim = (_param('mode', 'realtime') + _param('rate_hz', rate_hz)
+           + _param('duration', seconds) + _param('wait_for_monitor', True))
     result = Latency(label, rate_hz, seconds)
     try:
         run = run_graph(node_env, sim, common, timeout=seconds + 60)
@@ -344,7 +311,7 @@ def realtime(
         spinner.join(5.0)
         node.destroy_node()
         context.try_shutdown()
-    fell = re.search(r"robot fell at t = ([\d.]+) s", run.stderr)
+    fell = re.search(r'robot fell at t = ([\d.]+) s', run.stderr)
     result.fell_at = float(fell.group(1)) if fell else None
     period_ns = round(1e9 / rate_hz)
     result.cpu_us_per_sample = {k: 1e6 * v / max(1, len(meas)) for k, v in run.cpu_s.items()}
@@ -374,61 +341,48 @@ def realtime(
 
 # ----------------------------------------------------------------------------------------
 def _machine() -> str:
-    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
-    return (
-        f"{platform.platform()}; {platform.processor() or platform.machine()}; "
-        f"cpu count {os.cpu_count()}; python {platform.python_version()}; "
-        f"load average {load}"
-    )
+    load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+    return (f'{platform.platform()}; {platform.processor() or platform.machine()}; '
+            f'cpu count {os.cpu_count()}; python {platform.python_version()}; '
+            f'load average {load}')
 
 
 def _us(ns: float) -> str:
-    return "-" if math.isnan(ns) else f"{ns / 1000:.0f}"
+    return '-' if math.isnan(ns) else f'{ns / 1000:.0f}'
 
 
 def _cpu(per: dict[str, float]) -> str:
     if not per:
-        return "n/a"
-    parts = ", ".join(f"{k} {v:.0f}" for k, v in per.items())
-    return f"{parts}; total {sum(per.values()):.0f}"
+        return 'n/a'
+    parts = ', '.join(f'{k} {v:.0f}' for k, v in per.items())
+    return f'{parts}; total {sum(per.values()):.0f}'
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="lockstep only")
-    parser.add_argument(
-        "--repeats",
-        type=int,
-        default=LOCKSTEP_REPEATS,
-        help="lockstep runs without monitor (default: %(default)s)",
-    )
+    parser = argparse.ArgumentParser(description=(__doc__ or '').splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='lockstep only')
+    parser.add_argument('--repeats', type=int, default=LOCKSTEP_REPEATS,
+                        help='lockstep runs without monitor (default: %(default)s)')
     args = parser.parse_args(argv)
     from twsbr_bringup.executors import default_ros_env
 
     domain, lock_fd = reserve_domain_id()
-    log_dir = tempfile.mkdtemp(prefix="twsbr-bench-roslog-")
+    log_dir = tempfile.mkdtemp(prefix='twsbr-bench-roslog-')
     env = default_ros_env()
-    env.update(
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_DOMAIN_ID=str(domain),
-        ROS_LOG_DIR=log_dir,
-        PYTHONUNBUFFERED="1",
-    )
-    env.pop("TWSBR_EXECUTOR", None)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
+               ROS_LOG_DIR=log_dir, PYTHONUNBUFFERED='1')
+    env.pop('TWSBR_EXECUTOR', None)
     # The probe node of this process uses the same settings.
-    os.environ.update(
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain), ROS_LOG_DIR=log_dir
-    )
-    print(f"machine (before): {_machine()}")
-    print(
-        f"ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, ROS_LOG_DIR={log_dir}",
-        flush=True,
-    )
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
+                      ROS_LOG_DIR=log_dir)
+    print(f'machine (before): {_machine()}')
+    print(f'ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, '
+          f'ROS_LOG_DIR={log_dir}', flush=True)
     t0 = time.monotonic()
     latencies: list[Latency] = []
     try:
         runs = [lockstep(env) for _ in range(max(1, args.repeats))]
-        with tempfile.TemporaryDirectory(prefix="twsbr-bench-") as tmp:
+        with tempfile.TemporaryDirectory(prefix='twsbr-bench-') as tmp:
             launcher = lockstep_launcher(env, Path(tmp))
         if not args.quick:
             for label, executor, rate_hz, seconds in REALTIME_RUNS:
@@ -440,69 +394,52 @@ def main(argv: list[str] | None = None) -> int:
     rates = sorted(r.steps_s for r in runs)
     median = statistics.median(rates)
     best = max(runs, key=lambda r: r.steps_s)
-    met = "MET" if median >= TARGET_STEPS_S else "NOT MET"
+    met = 'MET' if median >= TARGET_STEPS_S else 'NOT MET'
     n2, wall2, rate2, mon = launcher
     print()
-    print(
-        f"lockstep, {SCENARIO}, {LOCKSTEP_RATE_HZ:g} Hz, {LOCKSTEP_S:g} s simulated "
-        f"({best.samples} steps); steps/s from the simulator's final log line"
-    )
-    print(f"  {'run':<38} {'steps/s':>8}  note")
-    print(
-        f"  {'4 processes, no monitor':<38} {median:>8.0f}  median of {len(runs)} "
-        f"({', '.join(f'{r:.0f}' for r in rates)}); target >= {TARGET_STEPS_S:.0f}: {met}"
-    )
-    print(
-        f"  {'twsbr-launch (monitor attached)':<38} {rate2:>8.0f}  {n2} steps in "
-        f"{wall2:.2f} s"
-        + (f" (monitor: {mon:.0f})" if mon else "")
-        + f"; no-monitor median / monitor = {median / rate2:.2f}"
-    )
-    print(f"  CPU per step [us], best no-monitor run: {_cpu(best.cpu_us_per_step)}")
+    print(f'lockstep, {SCENARIO}, {LOCKSTEP_RATE_HZ:g} Hz, {LOCKSTEP_S:g} s simulated '
+          f'({best.samples} steps); steps/s from the simulator\'s final log line')
+    print(f'  {"run":<38} {"steps/s":>8}  note')
+    print(f'  {"4 processes, no monitor":<38} {median:>8.0f}  median of {len(runs)} '
+          f'({", ".join(f"{r:.0f}" for r in rates)}); target >= {TARGET_STEPS_S:.0f}: {met}')
+    print(f'  {"twsbr-launch (monitor attached)":<38} {rate2:>8.0f}  {n2} steps in '
+          f'{wall2:.2f} s' + (f' (monitor: {mon:.0f})' if mon else '')
+          + f'; no-monitor median / monitor = {median / rate2:.2f}')
+    print(f'  CPU per step [us], best no-monitor run: {_cpu(best.cpu_us_per_step)}')
     if latencies:
         print()
-        print(
-            f"realtime, {REALTIME_SCENARIO.name}: measured_positions -> control_effort "
-            "latency [us], probe receipt times"
-        )
-        print(
-            f"  {'executor':<8} {'Hz':>5} {'s':>3} {'samples':>7} {'p50':>6} {'p99':>6} "
-            f"{'max':>7} {'>1ms':>6} {'late':>5} {'behind':>6} {'gap max':>7}  p99 < 1 ms"
-        )
+        print(f'realtime, {REALTIME_SCENARIO.name}: measured_positions -> control_effort '
+              'latency [us], probe receipt times')
+        print(f'  {"executor":<8} {"Hz":>5} {"s":>3} {"samples":>7} {"p50":>6} {"p99":>6} '
+              f'{"max":>7} {">1ms":>6} {"late":>5} {"behind":>6} {"gap max":>7}  p99 < 1 ms')
         for r in latencies:
-            ok = "MET" if r.p99_ns < TARGET_P99_NS else "NOT MET"
+            ok = 'MET' if r.p99_ns < TARGET_P99_NS else 'NOT MET'
             notes = []
             if r.samples > r.commanded:
-                notes.append(f"{r.samples - r.commanded} without command")
+                notes.append(f'{r.samples - r.commanded} without command')
             if r.unmatched:
-                notes.append(f"first {r.unmatched} left out: probe not yet matched")
+                notes.append(f'first {r.unmatched} left out: probe not yet matched')
             if r.fell_at is not None:
-                notes.append(f"robot fell at t = {r.fell_at:.2f} s")
-            print(
-                f"  {r.label:<8} {r.rate_hz:>5.0f} {r.seconds:>3.0f} {r.samples:>7} "
-                f"{_us(r.p50_ns):>6} {_us(r.p99_ns):>6} {_us(r.max_ns):>7} "
-                f"{r.over_deadline:>6} {r.late_ticks:>5} {r.behind:>6} "
-                f"{_us(r.gap_max_ns):>7}  {ok}" + (f" ({'; '.join(notes)})" if notes else "")
-            )
+                notes.append(f'robot fell at t = {r.fell_at:.2f} s')
+            print(f'  {r.label:<8} {r.rate_hz:>5.0f} {r.seconds:>3.0f} {r.samples:>7} '
+                  f'{_us(r.p50_ns):>6} {_us(r.p99_ns):>6} {_us(r.max_ns):>7} '
+                  f'{r.over_deadline:>6} {r.late_ticks:>5} {r.behind:>6} '
+                  f'{_us(r.gap_max_ns):>7}  {ok}' + (f' ({"; ".join(notes)})' if notes else ''))
         by = {(r.label, r.rate_hz): r for r in latencies}
         for rate_hz in sorted({r.rate_hz for r in latencies}, reverse=True):
-            ev, st = by.get(("events", rate_hz)), by.get(("single", rate_hz))
+            ev, st = by.get(('events', rate_hz)), by.get(('single', rate_hz))
             if ev and st and ev.commanded and st.commanded:
-                print(
-                    f"  {rate_hz:.0f} Hz, SingleThreaded / Events: p50 "
-                    f"{st.p50_ns / ev.p50_ns:.2f}x, p99 {st.p99_ns / ev.p99_ns:.2f}x, "
-                    f"CPU per sample {sum(st.cpu_us_per_sample.values()):.0f} / "
-                    f"{sum(ev.cpu_us_per_sample.values()):.0f} us"
-                )
-        print(
-            "  >1ms: latency over 1 ms or no command; late: tick more than one period "
-            "later than due (gap > 2 T); behind: ticks the simulator fell behind wall time"
-        )
+                print(f'  {rate_hz:.0f} Hz, SingleThreaded / Events: p50 '
+                      f'{st.p50_ns / ev.p50_ns:.2f}x, p99 {st.p99_ns / ev.p99_ns:.2f}x, '
+                      f'CPU per sample {sum(st.cpu_us_per_sample.values()):.0f} / '
+                      f'{sum(ev.cpu_us_per_sample.values()):.0f} us')
+        print('  >1ms: latency over 1 ms or no command; late: tick more than one period '
+              'later than due (gap > 2 T); behind: ticks the simulator fell behind wall time')
     print()
-    print(f"machine (after): {_machine()}")
-    print(f"bench wall time: {elapsed:.0f} s")
+    print(f'machine (after): {_machine()}')
+    print(f'bench wall time: {elapsed:.0f} s')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())
