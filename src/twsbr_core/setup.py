@@ -28,6 +28,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["numpy", "scipy", "pyyaml", "matplotlib"],
+    # numba compiles twsbr_core.kernels (about 40x faster); without it they run as Python.
+    extras_require={"fast": ["numba"]},
     python_requires=">=3.10",
     zip_safe=False,
     maintainer="twsbr maintainers",
