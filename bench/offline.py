@@ -198,7 +198,8 @@ def main() -> int:
     print(
         "\n".join(
             [
-                f"solve_ivp baseline (RK45 rtol {RTOL:g} atol {ATOL:g}, plant + observer per period): "
+                f"solve_ivp baseline (RK45 rtol {RTOL:g} atol {ATOL:g}, plant + observer "
+                "per period): "
                 f"{simulated:.3f} s simulated in {baseline.wall_seconds:.2f} s wall, "
                 f"{baseline.rhs_calls} RHS calls (fell: {baseline.fell}) [{note}]",
                 f"baseline for {DURATION_S:g} s: {baseline_60:.1f} s wall"

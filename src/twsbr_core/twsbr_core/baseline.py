@@ -109,6 +109,11 @@ class LinearObserver(SampledObserver):
         self.reset()
         kernels.warm_up()
 
+    @property
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A - L C, B, L) of the observer ODE: shapes (6, 6), (6, 2), (6, 3)."""
+        return self._a_lc, self._b, self._l
+
     def _reset_state(self) -> None:
         self._x = np.array(self.config.initial_estimate, dtype=float)
 

@@ -37,44 +37,44 @@ N_COLUMNS = len(COLUMNS)
 
 
 @kn.njit(cache=True, parallel=True)
-def _run_segment(  # noqa: ANN201, PLR0913, PLR0915
-    k_stop,  # noqa: ANN001 - the samples k < k_stop of every robot are run
-    step_ns,
-    n_samples,  # noqa: ANN001
-    plant_mc,
-    plant_step,
-    slope_initial,
-    slope_changes,
-    disturbance,
-    noise,  # noqa: ANN001
-    law,
-    control_mc,
-    control_gains,
-    control_bounds,
-    surface,
-    lqr_gain,  # noqa: ANN001
-    observer_gains,
-    observer_bounds,
-    max_substep,
-    a_lc,
-    b_lin,
-    l_lin,  # noqa: ANN001
-    psi_paper,
-    alpha_limit,
-    x_initial,
-    x_moves,
-    d_initial,
-    d_moves,  # noqa: ANN001
-    plant_state,
-    z,
-    x_lin,
-    held,
-    last_y,
-    observer_time,
-    k_next,
-    fell,
-    rows,  # noqa: ANN001
-):
+def _run_segment(
+    k_stop: int,
+    step_ns: np.ndarray,
+    n_samples: np.ndarray,
+    plant_mc: np.ndarray,
+    plant_step: np.ndarray,
+    slope_initial: np.ndarray,
+    slope_changes: np.ndarray,
+    disturbance: np.ndarray,
+    noise: np.ndarray,
+    law: np.ndarray,
+    control_mc: np.ndarray,
+    control_gains: np.ndarray,
+    control_bounds: np.ndarray,
+    surface: np.ndarray,
+    lqr_gain: np.ndarray,
+    observer_gains: np.ndarray,
+    observer_bounds: np.ndarray,
+    max_substep: np.ndarray,
+    a_lc: np.ndarray,
+    b_lin: np.ndarray,
+    l_lin: np.ndarray,
+    psi_paper: np.ndarray,
+    alpha_limit: np.ndarray,
+    x_initial: np.ndarray,
+    x_moves: np.ndarray,
+    d_initial: np.ndarray,
+    d_moves: np.ndarray,
+    plant_state: np.ndarray,
+    z: np.ndarray,
+    x_lin: np.ndarray,
+    held: np.ndarray,
+    last_y: np.ndarray,
+    observer_time: np.ndarray,
+    k_next: np.ndarray,
+    fell: np.ndarray,
+    rows: np.ndarray,
+) -> None:
     """Advance every robot to sample ``k_stop`` (or its end, or its fall); fill ``rows``."""
     for r in kn.prange(plant_state.shape[0]):
         ref = np.empty(9)
@@ -190,7 +190,7 @@ _RAGGED_PAD = {  # rows that contribute nothing, for padding (see module docstri
 
 
 @functools.lru_cache(maxsize=64)
-def _controller_vectors(scenario_key: tuple) -> dict[str, np.ndarray]:  # noqa: ANN001
+def _controller_vectors(scenario_key: tuple) -> dict[str, np.ndarray]:
     """Controller and observer design of one (model, parameters, configs): computed once."""
     control_model, robot, controller_cfg, observer_cfg = scenario_key
     model = make_model(control_model, robot)
@@ -211,7 +211,7 @@ def _controller_vectors(scenario_key: tuple) -> dict[str, np.ndarray]:  # noqa: 
         controller = LqrController(model, controller_cfg)
         observer = LinearObserver(model, observer_cfg)
         out["lqr_gain"] = controller.gain
-        out["a_lc"], out["b_lin"], out["l_lin"] = observer._a_lc, observer._b, observer._l  # noqa: SLF001
+        out["a_lc"], out["b_lin"], out["l_lin"] = observer.matrices
         out["x_lin"] = np.array(observer_cfg.initial_estimate)
         out["control_gains"] = np.array([0, 0, 0, 0, controller_cfg.torque_limit], dtype=float)
     else:

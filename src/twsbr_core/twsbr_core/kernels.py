@@ -18,6 +18,8 @@ in :meth:`twsbr_core.models.PlantModel.constants`, the prolongation bounds in
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,14 +31,14 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
     HAVE_NUMBA = False
     prange = range
 
-    def njit(*args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+    def njit(*args: Any, **kwargs: Any) -> Any:
         """Identity decorator standing in for numba.njit."""
         if args and callable(args[0]):
             return args[0]
         return lambda function: function
 
 
-def jit(function):  # noqa: ANN001, ANN201
+def jit(function: Callable) -> Callable:
     """Compile ``function`` (nopython, cached); the project's one numba configuration."""
     return njit(cache=True)(function)
 
@@ -75,7 +77,9 @@ LAW_COUPLED, LAW_PAPER, LAW_LQR = 0, 1, 2
 # --------------------------------------------------------------------------------------------
 # Eq. (1).
 @jit
-def model_terms(mc, psi, psi_dot, alpha):  # noqa: ANN001, ANN201
+def model_terms(
+    mc: np.ndarray, psi: float, psi_dot: float, alpha: float
+) -> tuple[float, float, float, float, float]:
     """(f1, f2, g11, g21, g32) of eq. (1); see PlantModel.terms for units."""
     c = math.cos(psi + alpha)
     s = math.sin(psi + alpha)
@@ -92,7 +96,9 @@ def model_terms(mc, psi, psi_dot, alpha):  # noqa: ANN001, ANN201
 
 
 @jit
-def model_terms_and_alpha_terms(mc, psi, psi_dot, alpha):  # noqa: ANN001, ANN201
+def model_terms_and_alpha_terms(
+    mc: np.ndarray, psi: float, psi_dot: float, alpha: float
+) -> tuple[float, ...]:
     """(f1, f2, g11, g21, g32, df1, df2, dg11, dg21): eq. (1) and analytic d/dalpha.
 
     Each entry is N / B-bar, so d/dalpha = (N' - N B-bar' / B-bar) / B-bar.
@@ -131,21 +137,21 @@ def model_terms_and_alpha_terms(mc, psi, psi_dot, alpha):  # noqa: ANN001, ANN20
 
 
 @jit
-def static_residual(mc, psi, alpha):  # noqa: ANN001, ANN201
+def static_residual(mc: np.ndarray, psi: float, alpha: float) -> float:
     """f1 g21 - f2 g11 at rest: zero where one C_psi holds both rows of eq. (1)."""
     f1, f2, g11, g21, _ = model_terms(mc, psi, 0.0, alpha)
     return f1 * g21 - f2 * g11
 
 
 @jit
-def derived_equilibrium_pitch(mc, alpha):  # noqa: ANN001, ANN201
+def derived_equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
     """Closed form of the derived model: M_p g L sin(psi) = (M_p + 2 M_r) g R sin(alpha)."""
     ratio = mc[MC_EQ_RATIO] * math.sin(alpha)
     return math.asin(max(-1.0, min(1.0, ratio)))
 
 
 @jit
-def equilibrium_pitch(mc, alpha):  # noqa: ANN001, ANN201
+def equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
     """Exact static equilibrium pitch [rad] on slope ``alpha`` [rad]; NaN if not bracketed.
 
     The derived model has a closed form; the paper's is found by bisection of
@@ -178,7 +184,7 @@ def equilibrium_pitch(mc, alpha):  # noqa: ANN001, ANN201
 
 
 @jit
-def paper_equilibrium_pitch(mc, alpha):  # noqa: ANN001, ANN201
+def paper_equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
     """psi_eq of eq. (18) [rad], as printed (after [31])."""
     r = mc[MC_R]
     sa = math.sin(alpha)
@@ -189,7 +195,7 @@ def paper_equilibrium_pitch(mc, alpha):  # noqa: ANN001, ANN201
 # --------------------------------------------------------------------------------------------
 # Section 3: Lipschitz prolongation.
 @jit
-def smooth_saturation(value, bound, margin):  # noqa: ANN001, ANN201
+def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float, float]:
     """(sigma(value), d sigma / d value): identity inside bound - margin, tanh knee beyond (C^2)."""
     knee = bound - margin
     magnitude = abs(value)
@@ -200,7 +206,9 @@ def smooth_saturation(value, bound, margin):  # noqa: ANN001, ANN201
 
 
 @jit
-def saturate(bounds, psi, psi_dot, alpha):  # noqa: ANN001, ANN201
+def saturate(
+    bounds: np.ndarray, psi: float, psi_dot: float, alpha: float
+) -> tuple[float, float, float, float]:
     """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
     margin = bounds[PB_MARGIN]
     knee = 1.0 - margin
@@ -216,7 +224,7 @@ def saturate(bounds, psi, psi_dot, alpha):  # noqa: ANN001, ANN201
 # --------------------------------------------------------------------------------------------
 # Time-varying inputs of the plant: alpha(t) and d(t).
 @jit
-def slope_at(initial, changes, time):  # noqa: ANN001, ANN201
+def slope_at(initial: float, changes: np.ndarray, time: float) -> float:
     """alpha(time) [rad]; ``changes`` rows are (time [s], value [rad], duration [s]), sorted."""
     value = initial
     for i in range(changes.shape[0]):
@@ -230,7 +238,7 @@ def slope_at(initial, changes, time):  # noqa: ANN001, ANN201
 
 
 @jit
-def slope_is_constant(changes, start, stop):  # noqa: ANN001, ANN201
+def slope_is_constant(changes: np.ndarray, start: float, stop: float) -> bool:
     """True if no change of ``changes`` moves alpha on [start, stop] [s]."""
     for i in range(changes.shape[0]):
         time, duration = changes[i, 0], changes[i, 2]
@@ -243,7 +251,7 @@ def slope_is_constant(changes, start, stop):  # noqa: ANN001, ANN201
 
 
 @jit
-def disturbance_at(terms, time):  # noqa: ANN001, ANN201
+def disturbance_at(terms: np.ndarray, time: float) -> tuple[float, float, float]:
     """d(t) of eq. (1); ``terms`` rows are (channel, amplitude, frequency [rad/s], phase [rad])."""
     d0 = 0.0
     d1 = 0.0
@@ -263,24 +271,34 @@ def disturbance_at(terms, time):  # noqa: ANN001, ANN201
 # --------------------------------------------------------------------------------------------
 # The plant: eq. (1) + d(t), RK4 at a fixed step under held wheel torques.
 @jit
-def _accelerations(mc, psi, psi_dot, alpha, c_psi, c_delta, d0, d1, d2):  # noqa: ANN001, ANN202
+def _accelerations(
+    mc: np.ndarray,
+    psi: float,
+    psi_dot: float,
+    alpha: float,
+    c_psi: float,
+    c_delta: float,
+    d0: float,
+    d1: float,
+    d2: float,
+) -> tuple[float, float, float]:
     f1, f2, g11, g21, g32 = model_terms(mc, psi, psi_dot, alpha)
     return f1 + g11 * c_psi + d0, f2 + g21 * c_psi + d1, g32 * c_delta + d2
 
 
 @jit
-def plant_advance(  # noqa: ANN201
-    mc,
-    state,
-    t0,
-    duration,
-    c_left,
-    c_right,
-    max_step,
-    slope_initial,
-    slope_changes,
-    disturbance,  # noqa: ANN001
-):
+def plant_advance(
+    mc: np.ndarray,
+    state: np.ndarray,
+    t0: float,
+    duration: float,
+    c_left: float,
+    c_right: float,
+    max_step: float,
+    slope_initial: float,
+    slope_changes: np.ndarray,
+    disturbance: np.ndarray,
+) -> None:
     """Integrate eq. (1) in place over ``duration`` [s] from ``t0`` with (C_L, C_R) held.
 
     RK4 with ``ceil(duration / max_step)`` equal steps, written out on the six scalars
@@ -340,7 +358,30 @@ OG_THETA, OG_K, OG_L1, OG_L2, OG_P_MAX = 0, 1, 2, 3, 4
 
 
 @jit
-def observer_rhs(mc, og, bounds, z, tau, y0, y1, y2, dy0, dy1, dy2, u0, u1, out):  # noqa: ANN001, ANN202
+def measurement_rates(
+    interval: float, yp0: float, yp1: float, yp2: float, y0: float, y1: float, y2: float
+) -> tuple[float, float, float]:
+    """dy/dt of y linear between two samples ``interval`` [s] apart (first-order hold)."""
+    return (y0 - yp0) / interval, (y1 - yp1) / interval, (y2 - yp2) / interval
+
+
+@jit
+def observer_rhs(
+    mc: np.ndarray,
+    og: np.ndarray,
+    bounds: np.ndarray,
+    z: np.ndarray,
+    tau: float,
+    y0: float,
+    y1: float,
+    y2: float,
+    dy0: float,
+    dy1: float,
+    dy2: float,
+    u0: float,
+    u1: float,
+    out: np.ndarray,
+) -> None:
     """Right-hand side of (7) written out for S^-1 C^T = [l1 I; l2 I], K = k I, into ``out``."""
     theta, k, l1, l2 = og[OG_THETA], og[OG_K], og[OG_L1], og[OG_L2]
     psi_s, w_s, rho_s, d_rho = saturate(bounds, z[1], z[4], z[13])
@@ -369,31 +410,29 @@ def observer_rhs(mc, og, bounds, z, tau, y0, y1, y2, dy0, dy1, dy2, u0, u1, out)
 
 
 @jit
-def adaptive_observer_integrate(  # noqa: ANN201
-    mc,
-    og,
-    bounds,
-    z,
-    interval,
-    steps,
-    yp0,
-    yp1,
-    yp2,
-    y0,
-    y1,
-    y2,
-    u0,
-    u1,  # noqa: ANN001
-):
+def adaptive_observer_integrate(
+    mc: np.ndarray,
+    og: np.ndarray,
+    bounds: np.ndarray,
+    z: np.ndarray,
+    interval: float,
+    steps: int,
+    yp0: float,
+    yp1: float,
+    yp2: float,
+    y0: float,
+    y1: float,
+    y2: float,
+    u0: float,
+    u1: float,
+) -> None:
     """Advance observer (7) in place over ``interval`` [s] in ``steps`` RK4 substeps.
 
     y goes linearly from the previous sample (yp*) to this one (y*); u = (C_psi, C_delta) is
     held. After each substep P is capped at p_max and alpha-hat projected on Theta.
     """
     h = interval / steps
-    dy0 = (y0 - yp0) / interval
-    dy1 = (y1 - yp1) / interval
-    dy2 = (y2 - yp2) / interval
+    dy0, dy1, dy2 = measurement_rates(interval, yp0, yp1, yp2, y0, y1, y2)
     alpha_bound = bounds[PB_ALPHA]
     p_max = og[OG_P_MAX]
     n = z.shape[0]
@@ -424,7 +463,16 @@ def adaptive_observer_integrate(  # noqa: ANN201
 
 
 @jit
-def _linear_rhs(a_lc, bu, l_gain, x, ya, yb, yc, out):  # noqa: ANN001, ANN202
+def _linear_rhs(
+    a_lc: np.ndarray,
+    bu: np.ndarray,
+    l_gain: np.ndarray,
+    x: np.ndarray,
+    ya: float,
+    yb: float,
+    yc: float,
+    out: np.ndarray,
+) -> None:
     """x' = (A - L C) x + B u + L y into ``out``."""
     for i in range(6):
         acc = bu[i] + l_gain[i, 0] * ya + l_gain[i, 1] * yb + l_gain[i, 2] * yc
@@ -434,27 +482,25 @@ def _linear_rhs(a_lc, bu, l_gain, x, ya, yb, yc, out):  # noqa: ANN001, ANN202
 
 
 @jit
-def linear_observer_integrate(  # noqa: ANN201
-    a_lc,
-    b,
-    l_gain,
-    x,
-    interval,
-    steps,
-    yp0,
-    yp1,
-    yp2,
-    y0,
-    y1,
-    y2,
-    u0,
-    u1,  # noqa: ANN001
-):
+def linear_observer_integrate(
+    a_lc: np.ndarray,
+    b: np.ndarray,
+    l_gain: np.ndarray,
+    x: np.ndarray,
+    interval: float,
+    steps: int,
+    yp0: float,
+    yp1: float,
+    yp2: float,
+    y0: float,
+    y1: float,
+    y2: float,
+    u0: float,
+    u1: float,
+) -> None:
     """Advance the Luenberger observer in place, discretized like observer (7)."""
     h = interval / steps
-    dy0 = (y0 - yp0) / interval
-    dy1 = (y1 - yp1) / interval
-    dy2 = (y2 - yp2) / interval
+    dy0, dy1, dy2 = measurement_rates(interval, yp0, yp1, yp2, y0, y1, y2)
     bu = np.empty(6)
     for i in range(6):
         bu[i] = b[i, 0] * u0 + b[i, 1] * u1
@@ -487,7 +533,9 @@ def linear_observer_integrate(  # noqa: ANN201
 # --------------------------------------------------------------------------------------------
 # References: trapezoidal moves (rows: start [s], distance, max speed, max acceleration).
 @jit
-def move_sample(start, distance, max_speed, max_acceleration, time):  # noqa: ANN001, ANN201
+def move_sample(
+    start: float, distance: float, max_speed: float, max_acceleration: float, time: float
+) -> tuple[float, float, float]:
     """(position, velocity, acceleration) of one rest-to-rest trapezoidal move, from its start."""
     d = abs(distance)
     a = max_acceleration
@@ -516,7 +564,7 @@ def move_sample(start, distance, max_speed, max_acceleration, time):  # noqa: AN
 
 
 @jit
-def profile_sample(initial, moves, time):  # noqa: ANN001, ANN201
+def profile_sample(initial: float, moves: np.ndarray, time: float) -> tuple[float, float, float]:
     """(value, rate, acceleration) of ``initial`` plus the sum of ``moves`` at ``time`` [s]."""
     position, velocity, acceleration = initial, 0.0, 0.0
     for i in range(moves.shape[0]):
@@ -528,7 +576,7 @@ def profile_sample(initial, moves, time):  # noqa: ANN001, ANN201
 
 
 @jit
-def psi_reference(mc, paper_mode, alpha_limit, alpha_hat):  # noqa: ANN001, ANN201
+def psi_reference(mc: np.ndarray, paper_mode: bool, alpha_limit: float, alpha_hat: float) -> float:
     """psi_ref [rad]: equilibrium at alpha-hat clamped to +-alpha_limit, exact or eq. (18)."""
     alpha = max(-alpha_limit, min(alpha_limit, alpha_hat))
     if paper_mode:
@@ -537,18 +585,18 @@ def psi_reference(mc, paper_mode, alpha_limit, alpha_hat):  # noqa: ANN001, ANN2
 
 
 @jit
-def reference_sample(  # noqa: ANN201
-    mc,
-    paper_mode,
-    alpha_limit,
-    x_initial,
-    x_moves,
-    d_initial,
-    d_moves,
-    time,
-    alpha_hat,
-    out,  # noqa: ANN001
-):
+def reference_sample(
+    mc: np.ndarray,
+    paper_mode: bool,
+    alpha_limit: float,
+    x_initial: np.ndarray,
+    x_moves: np.ndarray,
+    d_initial: np.ndarray,
+    d_moves: np.ndarray,
+    time: float,
+    alpha_hat: float,
+    out: np.ndarray,
+) -> None:
     """Fill ``out`` (9) with (x_r, x_r', x_r'', psi_ref, 0, 0, delta_r, delta_r', delta_r'')."""
     out[0], out[1], out[2] = profile_sample(x_initial, x_moves, time)
     out[3] = psi_reference(mc, paper_mode, alpha_limit, alpha_hat)
@@ -563,13 +611,22 @@ CG_K, CG_EPS, CG_BETA, CG_LAM, CG_LIMIT = 0, 1, 2, 3, 4
 
 
 @jit
-def reaching(s, k, epsilon, beta):  # noqa: ANN001, ANN201
+def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
     """Boundary-layer reaching term k s / (|s| + eps) + beta s of (21)."""
     return k * s / (abs(s) + epsilon) + beta * s
 
 
 @jit
-def sliding_mode_command(mc, cg, bounds, surface, law, state, alpha_hat, ref):  # noqa: ANN001, ANN201
+def sliding_mode_command(
+    mc: np.ndarray,
+    cg: np.ndarray,
+    bounds: np.ndarray,
+    surface: np.ndarray,
+    law: int,
+    state: np.ndarray,
+    alpha_hat: float,
+    ref: np.ndarray,
+) -> tuple[float, float, float, float, float]:
     """(C_psi, C_delta, s0, s1, s2) of the paper law (21)+(45) or the coupled law, unlimited.
 
     Sliding values: paper (S_x, S_psi, S_delta) of (19); coupled (s, S_delta, NaN).
@@ -606,7 +663,7 @@ def sliding_mode_command(mc, cg, bounds, surface, law, state, alpha_hat, ref):  
 
 
 @jit
-def lqr_command(gain, state, ref):  # noqa: ANN001, ANN201
+def lqr_command(gain: np.ndarray, state: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     """(C_psi, C_delta) = -K (x-hat - x_ref), x_ref = (x_r, psi_ref, delta_r, rates)."""
     c_psi = 0.0
     c_delta = 0.0
@@ -618,7 +675,9 @@ def lqr_command(gain, state, ref):  # noqa: ANN001, ANN201
 
 
 @jit
-def limit_torques(c_psi, c_delta, torque_limit):  # noqa: ANN001, ANN201
+def limit_torques(
+    c_psi: float, c_delta: float, torque_limit: float
+) -> tuple[float, float, float, float, bool]:
     """Split onto the wheels, clamp each to +-limit [N m], merge back.
 
     Returns (C_psi, C_delta, C_L, C_R, saturated) with C_L = C_psi - C_delta, C_R = C_psi + C_delta.
