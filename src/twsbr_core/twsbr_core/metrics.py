@@ -129,3 +129,62 @@ def result_metrics(result: SimulationResult) -> dict[str, Any]:
     metrics = compute_metrics(result_series(result), wall_seconds=result.wall_seconds)
     metrics["fell"] = metrics["fell"] or result.fell
     return metrics
+
+
+# --------------------------------------------------------------------------------------------
+# Extra metrics for Monte Carlo comparisons (not part of metrics.json).
+#: Window [s] at the end of a run over which :func:`final_mean_offset` averages.
+FINAL_WINDOW_S = 2.0
+
+
+def torque_total_variation(
+    series: Mapping[str, np.ndarray], *, start: float = TRANSIENT_S
+) -> tuple[float | None, float | None]:
+    """Chattering as the total variation of the applied torques after ``start`` [s].
+
+    TV = sum_k |C_psi[k+1] - C_psi[k]| + |C_delta[k+1] - C_delta[k]| over the control samples
+    with t_k > ``start`` (both samples of a difference in the window), in [N m], and TV divided
+    by the time the window spans, in [N m/s] (comparable between runs of different length,
+    e.g. runs that fell). A smooth torque that moves from 0 to 10 N m and back contributes
+    20 N m whatever the control rate; chattering adds with every sample, so the rate grows
+    with the control rate.
+
+    Returns:
+        (total [N m], per second [N m/s]); (None, None) without two samples in the window
+        (the run ended or fell first) or without the ``c_psi``/``c_delta`` columns.
+    """
+    t = series.get("t")
+    c_psi, c_delta = series.get("c_psi"), series.get("c_delta")
+    if t is None or c_psi is None or c_delta is None:
+        return None, None
+    t = np.asarray(t, dtype=float)
+    window = t > start
+    if np.count_nonzero(window) < 2:
+        return None, None
+    total = float(
+        np.sum(np.abs(np.diff(np.asarray(c_psi, dtype=float)[window])))
+        + np.sum(np.abs(np.diff(np.asarray(c_delta, dtype=float)[window])))
+    )
+    span = float(t[window][-1] - t[window][0])
+    return total, (total / span if span > 0 else None)
+
+
+def final_mean_offset(
+    series: Mapping[str, np.ndarray], a: str, b: str, *, window: float = FINAL_WINDOW_S
+) -> float | None:
+    """|mean(a - b)| over the last ``window`` [s] of the run (units of the columns).
+
+    E.g. ``final_mean_offset(series, "x", "x_r")`` [m]: where the robot rests relative to its
+    reference at the end (on a slope: how well it holds its position). The mean removes the
+    zero-mean sinusoidal disturbances (exactly over whole periods). None if the run is not
+    longer than TRANSIENT_S + ``window`` or a column is missing.
+    """
+    t, ca, cb = series.get("t"), series.get(a), series.get(b)
+    if t is None or ca is None or cb is None or len(t) == 0:
+        return None
+    t = np.asarray(t, dtype=float)
+    if t[-1] - t[0] <= TRANSIENT_S + window:
+        return None
+    mask = t >= t[-1] - window
+    diff = np.asarray(ca, dtype=float)[mask] - np.asarray(cb, dtype=float)[mask]
+    return float(abs(np.mean(diff))) if np.isfinite(diff).all() else None
