@@ -71,10 +71,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _error(message: str) -> int:
+def _error(message: str, prog: str = PROG) -> int:
+    """Report ``prog: error: message`` as one line on stderr; return exit status 2."""
     first = " ".join(str(message).split())  # one line, whatever the message holds
-    print(f"{PROG}: error: {first}", file=sys.stderr)
+    print(f"{prog}: error: {first}", file=sys.stderr)
     return 2
+
+
+def parse_command_line(
+    parser: argparse.ArgumentParser, argv: Sequence[str] | None, prog: str = PROG
+) -> argparse.Namespace | int:
+    """Parse ``argv`` with a parser whose errors raise (like :func:`build_parser`'s).
+
+    Returns the namespace, or an exit code: 2 after a one-line usage error on stderr (as
+    ``prog: error: ...``), 0 after ``--help``.
+    """
+    try:
+        return parser.parse_args(argv)
+    except _UsageError as exc:
+        return _error(f"{exc} (see {prog} --help)", prog)
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
 
 
 def _list_scenarios() -> int:
@@ -87,30 +104,39 @@ def _list_scenarios() -> int:
     return 0
 
 
-def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
-    """(callback, bar) for simulate(); (None, None) unless enabled and tqdm is importable."""
+def progress_bar(
+    total: float, enabled: bool, **tqdm_options: Any
+) -> tuple[Callable[[float], None] | None, Any]:
+    """(callback, bar): ``callback(fraction)`` moves a tqdm bar on stderr to fraction * total.
+
+    (None, None) unless ``enabled`` and tqdm is importable; close the bar when done.
+    """
     if not enabled:
         return None, None
     try:
         from tqdm import tqdm
     except ImportError:
         return None, None
-    bar = tqdm(
-        total=round(scenario.duration, 6),
-        unit="s",
-        desc=scenario.name,
-        file=sys.stderr,
-        leave=False,
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
-        "[{elapsed}<{remaining}]",
-    )
+    bar = tqdm(total=total, file=sys.stderr, leave=False, **tqdm_options)
 
     def update(fraction: float) -> None:
-        target = round(min(1.0, max(0.0, fraction)) * scenario.duration, 6)
+        target = round(min(1.0, max(0.0, fraction)) * total, 6)
         if target > bar.n:
             bar.update(target - bar.n)
 
     return update, bar
+
+
+def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
+    """(callback, bar) for simulate(); (None, None) unless enabled and tqdm is importable."""
+    return progress_bar(
+        round(scenario.duration, 6),
+        enabled,
+        unit="s",
+        desc=scenario.name,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim "
+        "[{elapsed}<{remaining}]",
+    )
 
 
 def scenario_block(scenario: Scenario) -> dict[str, Any]:
@@ -157,13 +183,9 @@ def format_summary(metrics: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-simulate``; returns the exit code (see the module docstring)."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except _UsageError as exc:
-        return _error(f"{exc} (see {PROG} --help)")
-    except SystemExit as exc:  # --help
-        return int(exc.code or 0)
+    args = parse_command_line(build_parser(), argv)
+    if isinstance(args, int):
+        return args
     if args.list:
         return _list_scenarios()
     if not args.scenario:

@@ -214,10 +214,11 @@ def render(figures_dir: Path | None = None, figures_link: str = "docs/figures") 
     return "\n".join(lines)
 
 
-def replace_section(text: str, section: str) -> str:
-    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.DOTALL)
+def replace_section(text: str, section: str, begin: str = BEGIN, end: str = END) -> str:
+    """``text`` with everything from marker ``begin`` to marker ``end`` replaced by ``section``."""
+    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.DOTALL)
     if not pattern.search(text):
-        raise ValueError(f"README has no {BEGIN} ... {END} markers")
+        raise ValueError(f"README has no {begin} ... {end} markers")
     return pattern.sub(lambda _m: section, text)
 
 
