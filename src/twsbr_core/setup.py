@@ -41,6 +41,8 @@ setup(
         "console_scripts": [
             "twsbr-simulate = twsbr_core.cli:main",
             "twsbr-paper-check = twsbr_core.paper_check:main",
+            "twsbr-montecarlo = twsbr_core.montecarlo:main",
+            "twsbr-montecarlo-table = twsbr_core.montecarlo_table:main",
         ],
     },
 )
