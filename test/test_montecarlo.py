@@ -337,3 +337,12 @@ def test_progress_bar_follows_the_fraction(capsys: pytest.CaptureFixture[str]) -
     assert bar.n == 4
     bar.close()
     assert "run" in capsys.readouterr().err
+
+
+def test_progress_reaches_one_across_chunks() -> None:
+    fractions: list[float] = []
+    base = BASE.with_overrides(duration=0.5)
+    specs = parse_specs(["slope=0.1"])
+    mc = montecarlo.run_montecarlo(base, specs, 3, 1, progress=fractions.append, chunk_size=2)
+    assert [r["index"] for r in mc.rows] == [0, 1, 2]
+    assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(1.0)

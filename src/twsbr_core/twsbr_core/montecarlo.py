@@ -488,7 +488,9 @@ def run_draws(
 
         scenarios = [scenario_for_draw(base, d) for d in chunk]
         results = simulate_batch(scenarios, progress=chunk_progress, chunk_size=chunk_size)
-        for draw, result in zip(chunk, results):
+        # Exhaust the iterator (zip would stop before its last progress call).
+        for i, result in enumerate(results):
+            draw = chunk[i]
             metrics = run_metrics(result)
             row = {"index": draw.index, "noise_seed": draw.noise_seed, **draw.values}
             rows.append({**row, "success": is_success(metrics), **metrics})
@@ -721,7 +723,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .io import atomic_output_dir, write_json_atomic
 
     enabled = not args.quiet and sys.stderr.isatty()
-    progress, bar = progress_bar(args.n, enabled, unit="run", desc=PROG)
+    progress, bar = progress_bar(
+        args.n,
+        enabled,
+        desc=PROG,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} runs [{elapsed}<{remaining}]",
+    )
     try:
         mc = run_montecarlo(
             base, specs, args.n, args.seed, progress=progress, chunk_size=args.chunk_size
