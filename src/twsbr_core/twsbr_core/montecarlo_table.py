@@ -42,9 +42,9 @@ from .scenario import Scenario, load_scenario
 BEGIN, END = "<!-- montecarlo:begin -->", "<!-- montecarlo:end -->"
 SCENARIO = "paper_scenario_1"
 #: Runs per law, seed and simulated time [s] of the README set.
-N = 50
+N = 500
 SEED = 7
-DURATION = 35.0
+DURATION = 60.0
 LAWS = ("coupled", "paper", "lqr")
 LAW_TITLES = {
     "coupled": "coupled SMC + observer (7) (default)",
@@ -133,7 +133,7 @@ def notes(n: int) -> list[str]:
     """The fixed text under the table (depends only on the constants and ``n``)."""
     vary = ", ".join(f"`{s}`" for s in parse_specs(DEFAULT_VARY))
     return [
-        f"The same {n} runs for every law: `{SCENARIO}` cut to {DURATION:g} s (the 4 m move",
+        f"The same {n} runs for every law: `{SCENARIO}` over {DURATION:g} s (the 4 m move",
         "ends at about 27 s; the sampled slope appears at 20 s over 1 s), 200 Hz, seed "
         f"{SEED}, the default `--vary` set: {vary}.",
         f"Success: no fall and max \\|x - x_r\\| after 5 s < {SUCCESS_X_ERROR_M:g} m.",
