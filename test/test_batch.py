@@ -147,3 +147,21 @@ def test_plain_python_fallback_runs_the_same_logic(tmp_path: Path) -> None:
     python = np.load(tmp_path / "python.npy")
     assert python.shape == compiled.shape
     np.testing.assert_allclose(python, compiled, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("law", ["coupled", "lqr"])
+def test_observer_started_at_the_first_measurement(law: str) -> None:
+    """observer.start_at_measurement: xh(0) positions = y(0), in the classes and compiled."""
+    base = _scenario_with_everything(law)
+    scenario = dataclasses.replace(
+        base, observer=dataclasses.replace(base.observer, start_at_measurement=True)
+    )
+    result = simulate(scenario)
+    assert _same(result.data, class_loop(scenario))
+    first = result.data[0]
+    estimated = [first[COLUMNS.index(c)] for c in ("x_hat", "psi_hat", "delta_hat")]
+    measured = [first[COLUMNS.index(c)] for c in ("y_x", "y_psi", "y_delta")]
+    assert estimated == measured
+    assert first[COLUMNS.index("x_dot_hat")] == base.observer.initial_estimate[3]
+    default = simulate(base).data[0]
+    assert default[COLUMNS.index("psi_hat")] == base.observer.initial_estimate[1]

@@ -88,11 +88,18 @@ def _minimal(**extra):
         ({"name": "t"}, "duration"),
         (_minimal(initial_state=[0, 0.1]), "initial_state"),
         (_minimal(noise={"seed": -1}), "noise.seed"),
+        (_minimal(observer={"start_at_measurement": "yes"}), "observer.start_at_measurement"),
     ],
 )
 def test_bad_scenarios_name_the_field(data, field):
     with pytest.raises(ConfigError, match=field.replace("[", r"\[").replace("]", r"\]")):
         scenario_from_mapping(data)
+
+
+def test_observer_start_at_measurement_is_read():
+    assert not scenario_from_mapping(_minimal()).observer.start_at_measurement
+    data = _minimal(observer={"start_at_measurement": True})
+    assert scenario_from_mapping(data).observer.start_at_measurement
 
 
 def test_bad_scenario_file_errors_name_the_file(tmp_path):

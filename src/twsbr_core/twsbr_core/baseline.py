@@ -117,6 +117,9 @@ class LinearObserver(SampledObserver):
     def _reset_state(self) -> None:
         self._x = np.array(self.config.initial_estimate, dtype=float)
 
+    def _state_vector(self) -> np.ndarray:
+        return self._x
+
     def estimate(self) -> Estimate:
         t = self._time if self._time is not None else math.nan
         return Estimate(t, tuple(self._x.tolist()), 0.0, math.nan)

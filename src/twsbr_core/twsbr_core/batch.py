@@ -56,6 +56,7 @@ def _run_segment(
     observer_gains: np.ndarray,
     observer_bounds: np.ndarray,
     max_substep: np.ndarray,
+    start_at_measurement: np.ndarray,
     a_lc: np.ndarray,
     b_lin: np.ndarray,
     l_lin: np.ndarray,
@@ -88,6 +89,15 @@ def _run_segment(
             y1 = state[1] + noise[r, k, 1]
             y2 = state[2] + noise[r, k, 2]
             # Observer: the first sample only sets the time origin (SampledObserver.update).
+            if k == 0 and start_at_measurement[r]:
+                if linear:
+                    x_lin[r, 0] = y0
+                    x_lin[r, 1] = y1
+                    x_lin[r, 2] = y2
+                else:
+                    z[r, 0] = y0
+                    z[r, 1] = y1
+                    z[r, 2] = y2
             if k > 0:
                 interval = t - observer_time[r]
                 if interval > 0:
@@ -241,6 +251,7 @@ def _pack(scenario: Scenario) -> _Robot:
             "slope_initial": scenario.slope.initial,
             "law": law[scenario.controller.law],
             "max_substep": scenario.observer.max_substep,
+            "start_at_measurement": scenario.observer.start_at_measurement,
             "psi_paper": scenario.psi_reference == "paper",
             "alpha_limit": scenario.controller.bounds.alpha,
             "x_initial": scenario.x_reference.initial,
@@ -262,7 +273,7 @@ def _pack(scenario: Scenario) -> _Robot:
 
 
 _INT_SCALARS = ("law",)
-_BOOL_SCALARS = ("psi_paper",)
+_BOOL_SCALARS = ("psi_paper", "start_at_measurement")
 
 
 class _Batch:
@@ -309,8 +320,8 @@ class _Batch:
             a["disturbance"], self.noise,
             a["law"], a["control_mc"], a["control_gains"], a["control_bounds"], a["surface"],
             a["lqr_gain"],
-            a["observer_gains"], a["observer_bounds"], a["max_substep"], a["a_lc"], a["b_lin"],
-            a["l_lin"],
+            a["observer_gains"], a["observer_bounds"], a["max_substep"],
+            a["start_at_measurement"], a["a_lc"], a["b_lin"], a["l_lin"],
             a["psi_paper"], a["alpha_limit"], a["x_initial"], a["x_moves"], a["d_initial"],
             a["d_moves"],
             a["plant_state"], a["z"], a["x_lin"], self.held, self.last_y, self.observer_time,

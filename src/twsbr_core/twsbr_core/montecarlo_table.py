@@ -45,12 +45,15 @@ SCENARIO = "paper_scenario_1"
 N = 500
 SEED = 7
 DURATION = 60.0
-LAWS = ("coupled", "paper", "lqr")
+#: The rows: a law, or ("+y0") a law whose observer starts at rest at the first measurement.
+LAWS = ("coupled", "paper", "lqr", "coupled+y0")
 LAW_TITLES = {
     "coupled": "coupled SMC + observer (7) (default)",
     "paper": "paper law (21)+(45) + observer (7)",
     "lqr": "LQR + Luenberger observer (baseline)",
+    "coupled+y0": "coupled SMC + observer (7) started at rest at the first measurement",
 }
+START_AT_MEASUREMENT = "+y0"
 
 #: (column title, runs.csv column, digits, second statistic) of the table, after success/fell.
 COLUMNS = (
@@ -72,8 +75,15 @@ CHECK_METRICS = (
 
 
 def base_scenario(law: str) -> Scenario:
-    """The README set's scenario for ``law``."""
-    return load_scenario(SCENARIO).with_overrides(law=law, duration=DURATION)
+    """The README set's scenario for row ``law`` of :data:`LAWS`."""
+    name, measured, _ = law.partition(START_AT_MEASUREMENT)
+    scenario = load_scenario(SCENARIO).with_overrides(law=name, duration=DURATION)
+    if measured:  # xh(0) = [y(0), 0, 0, 0], alpha-hat(0) as the scenario's
+        observer = dataclasses.replace(
+            scenario.observer, start_at_measurement=True, initial_estimate=(0.0,) * 6
+        )
+        scenario = dataclasses.replace(scenario, observer=observer)
+    return scenario
 
 
 def run_law(law: str, n: int = N) -> MonteCarloResult:
@@ -140,7 +150,7 @@ def notes(n: int) -> list[str]:
         "Cells are p50 / p95 (peak torque: p50 / max) over the runs where the metric is",
         "defined (a run that falls before 5 s has no after-transient metric; the count is",
         "given when it is not all runs).",
-        "Slope hold: \\|alpha-hat - alpha\\| at the end for the two laws with observer (7);",
+        "Slope hold: \\|alpha-hat - alpha\\| at the end for the rows with observer (7);",
         "the LQR baseline has no slope estimate (alpha-hat = 0), so its cell is empty. The",
         "law-independent measure is the final x offset, \\|mean(x - x_r)\\| over the last",
         "2 s: any law that comes to rest on a slope rests at the true equilibrium pitch",
@@ -225,7 +235,9 @@ def failure_lines(
     estimate = base_scenario(LAWS[0]).observer.initial_estimate[1]
     lines.append(
         f"- The scenario's initial observer estimate is psi-hat = {estimate:g} rad, "
-        "whatever the sampled lean."
+        "whatever the sampled lean, with x'-hat = psi'-hat = 0.5, except in the last row, "
+        "whose observer starts at rest at the first measurement "
+        "(`observer.start_at_measurement: true`, velocity estimates 0)."
     )
     return lines
 
@@ -324,7 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(section + "\n")
     wall = wallclock.perf_counter() - start
     print(
-        f"twsbr-montecarlo-table: {args.n} runs x {len(LAWS)} laws in {wall:.0f} s", file=sys.stderr
+        f"twsbr-montecarlo-table: {args.n} runs x {len(LAWS)} rows in {wall:.0f} s",
+        file=sys.stderr,
     )
     return 0
 

@@ -72,6 +72,9 @@ class ObserverConfig:
             the ODE stiff; the cap keeps the discretization stable. Inactive in normal runs.
         initial_estimate: xh(0) = [x, psi, delta, x', psi', delta'] (SI), section 4.
         initial_alpha: rho-hat(0) [rad], section 4.
+        start_at_measurement: when True, the positions of xh(0) are the first measurement
+            instead of ``initial_estimate[:3]`` (velocities and alpha-hat keep theirs). What
+            a real robot wants; False (the paper's wrong start) in the shipped scenarios.
         bounds: the Lipschitz prolongation of section 3.
     """
 
@@ -82,6 +85,7 @@ class ObserverConfig:
     p_max: float = 1e3
     initial_estimate: tuple[float, ...] = PAPER_INITIAL_ESTIMATE
     initial_alpha: float = PAPER_INITIAL_ALPHA
+    start_at_measurement: bool = False
     bounds: ProlongationBounds = field(default_factory=ProlongationBounds)
 
     def __post_init__(self) -> None:
@@ -153,6 +157,8 @@ class SampledObserver:
             raise ValueError(f"measurement must be finite, got {y}")
         if self._time is None:
             self._time, self._last_y = time, y
+            if self.config.start_at_measurement:
+                self._state_vector()[:3] = y
             return self.estimate()
         interval = time - self._time
         if interval < 0:
@@ -166,6 +172,10 @@ class SampledObserver:
         return self.estimate()
 
     def estimate(self) -> Estimate:
+        raise NotImplementedError
+
+    def _state_vector(self) -> np.ndarray:
+        """The internal state whose first three entries are the position estimates."""
         raise NotImplementedError
 
     def _reset_state(self) -> None:
@@ -217,6 +227,9 @@ class AdaptiveObserver(SampledObserver):
 
     def _reset_state(self) -> None:
         self._z = self.initial_state()
+
+    def _state_vector(self) -> np.ndarray:
+        return self._z
 
     def estimate(self) -> Estimate:
         z = self._z.tolist()

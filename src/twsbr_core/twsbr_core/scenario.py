@@ -23,6 +23,7 @@ Schema (every key optional unless marked; SI units; unknown keys are errors)::
       theta: 10.0, p0: 1.0, output_gain: 1.0, max_substep: 1.0e-3
       initial_estimate: [0.1, 0.24, 0.5, 0.5, 0.5, 0.0]
       initial_alpha: 0.0
+      start_at_measurement: false      # true: positions of xh(0) = the first measurement
     reference:
       x:     {initial: 0.0, moves: [{start: 5, distance: 4, max_speed: 0.2, max_acceleration: 0.1}]}
       delta: {initial: 0.0, moves: []}
@@ -131,6 +132,12 @@ def _number(value: Any, where: str) -> float:
     if not math.isfinite(value):
         raise ConfigError(f"'{where}' must be finite, got {value!r}")
     return float(value)
+
+
+def _flag(value: Any, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"'{where}' must be true or false, got {value!r}")
+    return value
 
 
 def _mapping(value: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
@@ -280,7 +287,15 @@ def scenario_from_mapping(data: Any, *, where: str = "scenario") -> Scenario:
     observer = _mapping(
         top.get("observer"),
         "observer",
-        {"theta", "p0", "output_gain", "max_substep", "initial_estimate", "initial_alpha"},
+        {
+            "theta",
+            "p0",
+            "output_gain",
+            "max_substep",
+            "initial_estimate",
+            "initial_alpha",
+            "start_at_measurement",
+        },  # fmt: skip
     )
     reference = _mapping(top.get("reference"), "reference", {"x", "delta"})
     noise = _mapping(top.get("noise"), "noise", {"power", "seed"})
@@ -336,6 +351,10 @@ def scenario_from_mapping(data: Any, *, where: str = "scenario") -> Scenario:
             ),
             initial_alpha=_number(
                 observer.get("initial_alpha", obs_defaults.initial_alpha), "observer.initial_alpha"
+            ),
+            start_at_measurement=_flag(
+                observer.get("start_at_measurement", obs_defaults.start_at_measurement),
+                "observer.start_at_measurement",
             ),
             bounds=bounds,
         )
