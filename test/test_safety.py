@@ -8,7 +8,16 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from twsbr_core.safety import FaultLatch, RejectedInput, VectorCheck, Watchdog, clamp_torques
+from twsbr_core.safety import (
+    DropoutMonitor,
+    FaultLatch,
+    MeanMax,
+    RejectedInput,
+    TorqueSupervisor,
+    VectorCheck,
+    Watchdog,
+    clamp_torques,
+)
 
 
 def make_check() -> VectorCheck:
@@ -73,3 +82,94 @@ def test_clamped_torques_are_always_finite_and_within_the_limit(left, right):
     c_left, c_right, _ = clamp_torques(left, right, 20.0)
     assert math.isfinite(c_left) and math.isfinite(c_right)
     assert abs(c_left) <= 20.0 and abs(c_right) <= 20.0
+
+
+def test_a_stamp_far_ahead_is_rejected_and_does_not_block_later_samples():
+    check = VectorCheck(names=["alpha"], length=1, max_jump=5.0)
+    check.check([0.0], ["alpha"], stamp=1.0)
+    with pytest.raises(RejectedInput) as info:
+        check.check([0.0], ["alpha"], stamp=1e6)
+    assert info.value.reason == "stamp_jump"
+    assert check.check([0.0], ["alpha"], stamp=1.005) == (0.0,)
+    assert check.last_stamp == 1.005
+
+
+def test_check_parts_checks_each_array_length():
+    check = VectorCheck(names=["x", "psi", "delta"], length=6)
+    values = check.check_parts(([1, 2, 3], [4, 5, 6]), (3, 3), ["x", "psi", "delta"])
+    assert values == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    with pytest.raises(RejectedInput) as info:  # 2 + 4 values: the right total, wrong split
+        check.check_parts(([1, 2], [3, 4, 5, 6]), (3, 3), ["x", "psi", "delta"])
+    assert info.value.reason == "length"
+    assert check.rejected == {"length": 1} and check.accepted == 1
+
+
+def test_reset_forgets_the_last_stamp():
+    check = make_check()
+    check.check([0, 0, 0], stamp=10.0)
+    check.reset()
+    assert check.check([0, 0, 0], stamp=0.0) == (0.0, 0.0, 0.0)
+
+
+def test_dropout_monitor_counts_missing_samples_and_holds_degraded_in_sample_time():
+    monitor = DropoutMonitor(period=0.005, hold=1.0)
+    for k in range(10):
+        assert monitor.observe(k * 0.005) == 0
+    assert not monitor.degraded
+    assert monitor.observe(20 * 0.005) == 10  # samples 10..19 missing
+    assert monitor.degraded and monitor.gaps == 1 and monitor.missing == 10
+    monitor.observe(20 * 0.005 + 0.999)  # jittered sample more than 1.5 periods later
+    assert monitor.gaps == 2
+    for k in range(1, 400):
+        monitor.observe(1.099 + k * 0.005)
+    assert not monitor.degraded  # 1 s of sample time without a gap
+    monitor.flag(3.0)
+    monitor.observe(3.0)
+    assert monitor.degraded
+
+
+def test_supervisor_latches_on_a_sample_time_gap_and_on_the_wall_clock():
+    sup = TorqueSupervisor(estimate_timeout=0.5, fall_pitch=1.0)
+    assert sup.on_sample(0.0, 0.1, now=100.0)
+    assert not sup.check_clock(100.4)
+    assert sup.on_sample(0.4, 0.1, now=100.4)
+    assert not sup.on_sample(1.0, 0.1, now=100.5)  # 0.6 s of sample time skipped
+    assert sup.latch.reason == "stale_estimate"
+    ok, message = sup.reset(now=200.0)
+    assert ok and "stale_estimate" in message and not sup.latch.active
+    assert not sup.check_clock(200.5)
+    assert sup.check_clock(200.51)  # nothing for 0.51 s of wall time after the reset
+    assert not sup.on_sample(5.0, 0.0, now=200.6)  # stays latched: no implicit resume
+
+
+def test_supervisor_wall_clock_check_waits_for_the_first_sample():
+    sup = TorqueSupervisor(estimate_timeout=0.5, fall_pitch=1.0)
+    assert not sup.check_clock(1e9) and not sup.latch.active
+    assert sup.stale_for(0.0) == math.inf
+
+
+@pytest.mark.parametrize("psi", [1.2, -1.01, math.nan])
+def test_supervisor_latches_on_a_fall_and_refuses_reset_while_down(psi):
+    sup = TorqueSupervisor(estimate_timeout=0.0, fall_pitch=1.0)
+    assert not sup.on_sample(0.0, psi, now=0.0)
+    assert sup.latch.reason == "fallen"
+    ok, message = sup.reset(now=1.0)
+    assert not ok and "refused" in message and sup.latch.active
+    assert not sup.on_sample(10.0, 0.0, now=2.0)  # timeout 0: no stale checks
+    assert sup.latch.reason == "fallen"
+    assert sup.reset(now=3.0)[0] and sup.on_sample(10.005, 0.0, now=3.0)
+
+
+def test_supervisor_invalid_estimate():
+    sup = TorqueSupervisor(estimate_timeout=0.5, fall_pitch=1.0)
+    sup.invalid()
+    assert not sup.on_sample(0.0, 0.0, now=0.0) and sup.latch.reason == "invalid_estimate"
+
+
+def test_mean_max_window():
+    stats = MeanMax()
+    assert stats.take() == (0.0, 0.0)
+    for value in (1.0, 3.0, 2.0):
+        stats.add(value)
+    assert stats.take() == (2.0, 3.0)
+    assert stats.take() == (0.0, 0.0)
