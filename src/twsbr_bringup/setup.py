@@ -40,6 +40,7 @@ setup(
     entry_points={
         'console_scripts': [
             'twsbr-launch = twsbr_bringup.launch:main',
+            'twsbr-reset = twsbr_bringup.reset:main',
         ],
     },
 )
