@@ -16,12 +16,28 @@ Order on the wire: ``wheel_effort_commands`` (what a real-time plant applies), t
 ``control_effort`` (what advances the lockstep simulator), then ``sliding_variables``
 (diagnostics), so the next sample starts as early as possible.
 
-On wall time (realtime), if no estimate has produced a command for ``estimate_timeout``
-seconds, zero wheel torques are commanded (once per outage) and a warning is logged.
+Safety (:class:`twsbr_core.safety.TorqueSupervisor`): every input is validated (names,
+lengths, NaN/Inf, absurd magnitudes, stamps that go backwards or jump far ahead); a rejected
+message is counted by reason and warned about (throttled), never raised. A fault latches, and
+the node commands zero torque, when
+
+* the estimate is stale: consecutive control samples more than ``estimate_timeout`` apart
+  in sample time (both modes), or, on wall time (realtime) only, no control sample for
+  ``estimate_timeout`` wall seconds after the first one (in lockstep the wall clock says
+  nothing about the data, so that check is off);
+* an estimate is invalid (non-finite or absurd ``estimated_state`` / ``estimated_slope``);
+* the robot has fallen: |psi-hat| > ``fall_pitch``.
+
+While latched, every control sample gets zero torque (in lockstep that still advances the
+simulator) and on wall time zero is re-sent every 50 ms during an outage. Only
+``~/reset`` (``std_srvs/Trigger``) clears it; it refuses while the last estimate says the
+robot is down. The per-wheel ``torque_limit`` is applied to every command (and a non-finite
+torque becomes a fault and zero). Status on ``/diagnostics``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -32,6 +48,13 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_bringup import topics
+from twsbr_bringup.health import (
+    ERROR,
+    MAX_STAMP_JUMP_S,
+    OK,
+    NodeHealth,
+    create_reset_service,
+)
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
 from twsbr_bringup.runtime import (
     DATA_QOS,
@@ -43,11 +66,25 @@ from twsbr_bringup.runtime import (
 )
 from twsbr_core.control import Command, zero_command
 from twsbr_core.reference import ReferenceSample
-from twsbr_core.simulation import build_controller
+from twsbr_core.safety import (
+    ACCELERATION_LIMITS,
+    POSITION_LIMITS,
+    RATE_LIMITS,
+    SLOPE_LIMIT,
+    RejectedInput,
+    TorqueSupervisor,
+    VectorCheck,
+    clamp_torques,
+)
+from twsbr_core.simulation import FALL_PITCH, build_controller
 from twsbr_core.timebase import time_from_ns
 
-#: Period [s] of the steady-clock estimate watchdog (realtime).
+#: Period [s] of the steady-clock estimate watchdog (realtime); while a fault is latched
+#: and no sample arrives, zero torque is re-sent at this period.
 WATCHDOG_PERIOD_S = 0.05
+#: Rejection reasons of an estimate that mean the observer is broken (a latched fault), as
+#: opposed to a malformed or out-of-order message (rejected and counted only).
+INVALID_ESTIMATE_REASONS = ('non_finite', 'magnitude')
 
 
 #: Unpaired inputs kept per stream (by stamp); older ones are dropped, so a stream that
@@ -91,15 +128,35 @@ class ControllerNode(Node):
         ))
         self.estimate_timeout = declare(
             self, 'estimate_timeout', 0.5,
-            'Realtime: command zero torque after this long without an estimate '
-            '[s, wall clock] (0 = never).', float_range=(0.0, 3600.0),
+            'Latch a fault (zero torque) when control samples are more than this far apart '
+            '[s]: in sample time (stamps) in both modes and, on wall time only, since the last '
+            'one (0 = off).', float_range=(0.0, 3600.0),
+        )
+        self.fall_pitch = declare(
+            self, 'fall_pitch', FALL_PITCH,
+            'Latch a fault (zero torque) when |psi-hat| exceeds this [rad] (the robot fell).',
+            float_range=(0.01, math.pi),
         )
         self._left_index, self._right_index = topics.wheel_order(self.wheel_joints)
         self.scenario = scenario_from_parameters(
             scenario_name, law=law, control_model=model, controller=changes
         )
         self.controller = build_controller(self.scenario)
+        self.torque_limit = self.scenario.controller.torque_limit
         self._stamp_clock = declare_clock_from_stamps(self)
+        self._wall_time = not use_sim_time(self)
+        self.supervisor = TorqueSupervisor(self.estimate_timeout, self.fall_pitch)
+        self.health = NodeHealth(self, self._status)
+        self._state_check = self.health.input(topics.ESTIMATED_STATE, VectorCheck(
+            topics.COORDINATES, 6, POSITION_LIMITS + RATE_LIMITS, max_jump=MAX_STAMP_JUMP_S))
+        self._slope_check = self.health.input(topics.ESTIMATED_SLOPE, VectorCheck(
+            topics.SLOPE, 1, (SLOPE_LIMIT,), max_jump=MAX_STAMP_JUMP_S))
+        self._reference_check = self.health.input(topics.REFERENCE, VectorCheck(
+            topics.COORDINATES, 9, POSITION_LIMITS + RATE_LIMITS + ACCELERATION_LIMITS,
+            max_jump=MAX_STAMP_JUMP_S))
+        self.zero_commands = 0  # control samples answered with zero torque (fault latched)
+        self.saturated = 0  # control samples at the torque limit
+        self._n_sliding = 2
 
         self._states: dict[int, tuple[float, ...]] = {}
         self._alphas: dict[int, float] = {}
@@ -117,11 +174,11 @@ class ControllerNode(Node):
         self.create_subscription(JointState, topics.ESTIMATED_STATE, self._on_state, DATA_QOS)
         self.create_subscription(JointState, topics.ESTIMATED_SLOPE, self._on_slope, DATA_QOS)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference, DATA_QOS)
-        self._last_command_wall = time.monotonic()
-        self._zeroed = False
+        self._last_publish_wall = time.monotonic()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if not use_sim_time(self) and self.estimate_timeout > 0:
+        if self._wall_time:
             self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
+        create_reset_service(self, self.reset)
 
     def _wheel_names(self) -> list[str]:
         """[left joint, right joint] (the control_effort order)."""
@@ -129,59 +186,106 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------------------------
     def _on_state(self, msg: JointState) -> None:
-        if len(msg.position) < 3 or len(msg.velocity) < 3:
-            self.get_logger().error('estimated_state needs 3 positions and 3 velocities',
-                                    throttle_duration_sec=5.0)
-            return
+        start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        try:
+            values = self._state_check.check_parts(
+                (msg.position, msg.velocity), (3, 3), msg.name, time_from_ns(ns),
+                allow_repeat=True,
+            )
+        except RejectedInput as exc:
+            self._rejected(topics.ESTIMATED_STATE, exc)
+            return
         if ns >= self._last_ns:
-            p, v = msg.position, msg.velocity
-            _store(self._states, ns, (p[0], p[1], p[2], v[0], v[1], v[2]))
-            self._try_compute(ns)
+            _store(self._states, ns, values)
+            self._try_compute(ns, start)
 
     def _on_slope(self, msg: JointState) -> None:
-        if len(msg.position) < 1:
-            self.get_logger().error('estimated_slope needs position [alpha-hat]',
-                                    throttle_duration_sec=5.0)
-            return
+        start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        try:
+            (alpha,) = self._slope_check.check(
+                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
+            )
+        except RejectedInput as exc:
+            self._rejected(topics.ESTIMATED_SLOPE, exc)
+            return
         if ns >= self._last_ns:
-            _store(self._alphas, ns, msg.position[0])
-            self._try_compute(ns)
+            _store(self._alphas, ns, alpha)
+            self._try_compute(ns, start)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
-        if not msg.points or min(len(msg.points[0].positions), len(msg.points[0].velocities),
-                                 len(msg.points[0].accelerations)) < 3:
-            self.get_logger().error('reference needs one point with 3 positions, velocities '
-                                    'and accelerations', throttle_duration_sec=5.0)
-            return
+        start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
-        if ns >= self._last_ns:
+        check = self._reference_check
+        try:
+            if len(msg.points) != 1:
+                raise check.reject('length', f'expected 1 trajectory point, got {len(msg.points)}')
             pt = msg.points[0]
-            p, v, a = pt.positions, pt.velocities, pt.accelerations
+            p0, p1, p2, v0, v1, v2, a0, a1, a2 = check.check_parts(
+                (pt.positions, pt.velocities, pt.accelerations), (3, 3, 3), msg.joint_names,
+                time_from_ns(ns), allow_repeat=True,
+            )
+        except RejectedInput as exc:
+            self._rejected(topics.REFERENCE, exc)
+            return
+        if ns >= self._last_ns:
             _store(self._references, ns, ReferenceSample(
-                time_from_ns(ns), (p[0], v[0], a[0]), (p[1], v[1], a[1]), (p[2], v[2], a[2])
+                time_from_ns(ns), (p0, v0, a0), (p1, v1, a1), (p2, v2, a2)
             ))
-            self._try_compute(ns)
+            self._try_compute(ns, start)
 
-    def _try_compute(self, ns: int) -> None:
+    def _rejected(self, topic: str, exc: RejectedInput) -> None:
+        """Count and warn; a non-finite or absurd estimate also latches the fault."""
+        self.health.rejected(topic, exc)
+        estimate = topic in (topics.ESTIMATED_STATE, topics.ESTIMATED_SLOPE)
+        if estimate and exc.reason in INVALID_ESTIMATE_REASONS:
+            tripped = not self.supervisor.latch.active
+            self.supervisor.invalid()
+            if tripped:
+                self._fault_warning()
+                self._publish_zero_wheels()
+
+    def _try_compute(self, ns: int, start: float) -> None:
         state = self._states.get(ns)
         alpha = self._alphas.get(ns)
         ref = self._references.get(ns)
         if state is None or alpha is None or ref is None:
             return
-        command = self.controller.compute(state, alpha, ref)
         self._last_ns = ns
         self._stamp_clock.set(ns)
         for buffer in (self._states, self._alphas, self._references):
             for stale in [s for s in buffer if s <= ns]:
                 del buffer[stale]
-        self._publish(ns, command)
+        command = None
+        if self.supervisor.on_sample(time_from_ns(ns), state[1], time.monotonic()):
+            try:
+                command = self.controller.compute(state, alpha, ref)
+            except (ValueError, ArithmeticError) as exc:
+                self.get_logger().error(f'control law failed: {exc}', throttle_duration_sec=5.0)
+                self.supervisor.latch.trip('control_error')
+        if command is not None:
+            self._n_sliding = len(command.sliding)
+            self._publish(ns, command)
+        else:
+            self._fault_warning()
+            self.zero_commands += 1
+            self._publish(ns, zero_command(self._n_sliding))
+        self.health.latency.add(time.monotonic() - start)
 
     def _publish(self, ns: int, command: Command) -> None:
+        c_left, c_right, changed = clamp_torques(command.c_left, command.c_right,
+                                                 self.torque_limit)
+        if changed:  # the law limits already: only a non-finite torque gets here
+            self.supervisor.latch.trip('invalid_command')
+            self._fault_warning()
+            command = zero_command(len(command.sliding))
+            c_left, c_right = command.c_left, command.c_right
+        if command.saturated:
+            self.saturated += 1
         wheels = [0.0, 0.0]
-        wheels[self._left_index] = command.c_left
-        wheels[self._right_index] = command.c_right
+        wheels[self._left_index] = c_left
+        wheels[self._right_index] = c_right
         self._wheel_msg.data = wheels
         self._wheel_pub.publish(self._wheel_msg)  # the actuation path in realtime
         effort = self._effort_msg
@@ -194,21 +298,60 @@ class ControllerNode(Node):
         set_stamp(sliding.header.stamp, ns)
         sliding.position = command.sliding
         self._sliding_pub.publish(sliding)
-        self._last_command_wall = time.monotonic()
-        self._zeroed = False
+        self._last_publish_wall = time.monotonic()
 
-    def _on_watchdog(self) -> None:
-        if self._zeroed or time.monotonic() - self._last_command_wall < self.estimate_timeout:
-            return
+    def _publish_zero_wheels(self) -> None:
+        """Zero wheel torque on the actuation path (no stamp: no sample to answer)."""
+        self._wheel_msg.data = [0.0, 0.0]
+        self._wheel_pub.publish(self._wheel_msg)
+        self._last_publish_wall = time.monotonic()
+
+    def _fault_warning(self) -> None:
         self.get_logger().warning(
-            f'no estimate for {self.estimate_timeout:g} s; commanding zero wheel torque',
+            f'fault latched ({self.supervisor.latch.reason}): commanding zero wheel torque '
+            'until ~/reset',
             throttle_duration_sec=5.0,
             throttle_time_source_type=self._steady,
         )
-        zero = zero_command()
-        self._wheel_msg.data = [zero.c_left, zero.c_right]
-        self._wheel_pub.publish(self._wheel_msg)
-        self._zeroed = True
+
+    def _on_watchdog(self) -> None:
+        """Wall time only: latch on a stale estimate; keep zero on the wire while latched."""
+        now = time.monotonic()
+        if self.supervisor.check_clock(now):
+            self.get_logger().warning(
+                f'no control sample for {self.supervisor.stale_for(now):.3f} s '
+                f'(> estimate_timeout {self.estimate_timeout:g} s)',
+                throttle_duration_sec=5.0,
+                throttle_time_source_type=self._steady,
+            )
+            self._fault_warning()
+        if self.supervisor.latch.active and now - self._last_publish_wall >= WATCHDOG_PERIOD_S:
+            self._publish_zero_wheels()
+
+    def reset(self) -> tuple[bool, str]:
+        """``~/reset``: clear the latched fault and start pairing afresh (any next stamp)."""
+        ok, message = self.supervisor.reset(time.monotonic())
+        if ok:
+            for buffer in (self._states, self._alphas, self._references):
+                buffer.clear()
+            for check in (self._state_check, self._slope_check, self._reference_check):
+                check.reset()
+            self._last_ns = -1
+        return ok, message
+
+    def _status(self) -> tuple[bytes, str, dict[str, object]]:
+        latch = self.supervisor.latch
+        values: dict[str, object] = {
+            'fault': latch.reason or 'none',
+            'fault_trips': latch.count,
+            'zero_torque_samples': self.zero_commands,
+            'saturated_samples': self.saturated,
+            'torque_limit_Nm': self.torque_limit,
+            'last_sample_age_s': f'{self.supervisor.stale_for(time.monotonic()):.3f}',
+        }
+        if latch.active:
+            return ERROR, f'fault latched: {latch.reason}; zero torque until ~/reset', values
+        return OK, '', values
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,4 +9,5 @@
     model: ''                    # physical | paper
     law: ''                      # coupled | paper: observer (7); lqr: linear observer
     command_wait_timeout: 5.0    # lockstep: wait for control_effort [s, wall]; 0 = never
+    diagnostics_period: 1.0      # /diagnostics period [s, wall]; 0 = off
     clock_from_stamps: true      # use_sim_time: node clock from sample stamps, no /clock sub

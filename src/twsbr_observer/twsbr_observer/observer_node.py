@@ -13,10 +13,21 @@ The observer integrates [t_{k-1}, t_k] with the torques applied over that interv
 that command (buffered; at most ``command_wait_timeout`` seconds of wall time, then the latest
 command is used); on wall time (realtime) the latest command received is used. A measurement
 with the stamp of the previous one is a resend: the last estimate is published again.
+
+Safety: both inputs are validated (names, lengths, NaN/Inf, absurd magnitudes, stamps that go
+backwards or jump far ahead); a rejected message is counted by reason, warned about
+(throttled) and otherwise ignored, so it is a dropout. The observer integrates across
+dropouts (the model runs open-loop over the gap) and flags itself *degraded* for 1 s of sample
+time after a gap of more than 1.5 periods (:class:`twsbr_core.safety.DropoutMonitor`). An
+estimate that comes out non-finite or beyond sane bounds is never published: the observer is
+reset to its initial estimate at that measurement (counted, degraded). ``~/reset``
+(``std_srvs/Trigger``) resets the observer and forgets the last stamp. Status on
+``/diagnostics``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 
@@ -25,6 +36,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from twsbr_bringup import topics
+from twsbr_bringup.health import MAX_STAMP_JUMP_S, OK, WARN, NodeHealth, create_reset_service
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
 from twsbr_bringup.runtime import (
     DATA_QOS,
@@ -35,11 +47,24 @@ from twsbr_bringup.runtime import (
     use_sim_time,
 )
 from twsbr_core.observer import Estimate
+from twsbr_core.safety import (
+    EFFORT_LIMIT,
+    POSITION_LIMITS,
+    RATE_LIMITS,
+    SLOPE_LIMIT,
+    DropoutMonitor,
+    RejectedInput,
+    VectorCheck,
+)
 from twsbr_core.simulation import build_observer
 from twsbr_core.timebase import time_from_ns
 
 #: Period [s] of the steady-clock check of a measurement waiting for its command.
 WAIT_CHECK_PERIOD_S = 0.1
+#: |P| beyond which the adaptation gain of (7) is absurd (it starts at P(0) and decays).
+GAIN_LIMIT = 1.0e6
+#: Diagnostics: no measurement for this long [s, wall clock] after the first is a warning.
+SILENCE_WARN_S = 1.0
 
 
 class ObserverNode(Node):
@@ -81,6 +106,20 @@ class ObserverNode(Node):
         self._controls: dict[int, tuple[float, float]] = {}  # stamp -> (C_psi, C_delta)
         self._latest_control = (0.0, 0.0)
         self._have_estimate = False
+        self.health = NodeHealth(self, self._status)
+        self._measurement_check = self.health.input(topics.MEASURED_POSITIONS, VectorCheck(
+            topics.COORDINATES, 3, POSITION_LIMITS, max_jump=MAX_STAMP_JUMP_S))
+        # Only C_psi, C_delta are used; the wheel names depend on the robot, so only the first
+        # two names are checked.
+        self._control_check = self.health.input(topics.CONTROL_EFFORT, VectorCheck(
+            ('psi', 'delta'), 4, (EFFORT_LIMIT,) * 4, max_jump=MAX_STAMP_JUMP_S))
+        # Bounds of what is published: x-hat, alpha-hat, P.
+        self._estimate_check = VectorCheck(
+            (), 8, POSITION_LIMITS + RATE_LIMITS + (SLOPE_LIMIT, GAIN_LIMIT))
+        self.dropouts = DropoutMonitor(period=1.0 / self.scenario.control_rate)
+        self.estimate_resets = 0
+        self.resets = 0
+        self._last_measurement_wall: float | None = None
 
         self._state_msg = JointState(name=list(topics.COORDINATES))
         self._slope_msg = JointState(name=list(topics.SLOPE))
@@ -93,35 +132,41 @@ class ObserverNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.wait_for_command:
             self.create_timer(WAIT_CHECK_PERIOD_S, self._on_wait_check, clock=self._steady)
+        create_reset_service(self, self.reset)
 
     # ------------------------------------------------------------------------------------
     def _on_measurement(self, msg: JointState) -> None:
+        start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
-        if len(msg.position) < 3:
-            self.get_logger().error('measured_positions needs 3 positions [x, psi, delta]',
-                                    throttle_duration_sec=5.0)
+        try:
+            # Equal stamps pass: a resend (lockstep republishes a sample) is answered below.
+            x, psi, delta = self._measurement_check.check(
+                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
+            )
+        except RejectedInput as exc:
+            self.health.rejected(topics.MEASURED_POSITIONS, exc)
             return
+        self._last_measurement_wall = start
         if self._last_ns is not None and ns <= self._last_ns:
             if ns == self._last_ns and self._have_estimate:
                 self._publish()  # resend of the last sample: idempotent
-            else:
-                self.get_logger().warning('measurement older than the last one; ignored',
-                                          throttle_duration_sec=5.0)
             return
         if any(p[0] == ns for p in self._pending):
             return  # resend of a sample still waiting for its command
-        p = msg.position
-        self._pending.append((ns, (p[0], p[1], p[2]), time.monotonic()))
+        self._pending.append((ns, (x, psi, delta), start))
         self._process()
 
     def _on_control(self, msg: JointState) -> None:
-        if len(msg.effort) < 2:
-            self.get_logger().error('control_effort needs effort [C_psi, C_delta, ...]',
-                                    throttle_duration_sec=5.0)
-            return
-        control = (msg.effort[0], msg.effort[1])
-        self._latest_control = control
         ns = stamp_ns(msg.header.stamp)
+        try:
+            c_psi, c_delta, _, _ = self._control_check.check(
+                msg.effort, msg.name[:2], time_from_ns(ns), allow_repeat=True
+            )
+        except RejectedInput as exc:
+            self.health.rejected(topics.CONTROL_EFFORT, exc)
+            return
+        control = (c_psi, c_delta)
+        self._latest_control = control
         if self._last_ns is None or ns >= self._last_ns:
             self._controls[ns] = control
         if self._pending:
@@ -154,18 +199,86 @@ class ObserverNode(Node):
             else:
                 control = self._controls.get(self._last_ns, self._latest_control)
             force = False
-            self._pending.popleft()
-            try:
-                estimate = self.observer.update(time_from_ns(ns), y, control)
-            except ValueError as exc:
-                self.get_logger().error(f'measurement rejected: {exc}', throttle_duration_sec=5.0)
+            _, _, received = self._pending.popleft()
+            estimate = self._update(ns, y, control)
+            if estimate is None:
                 continue
+            self.dropouts.observe(time_from_ns(ns))
             self._last_ns = ns
             self._stamp_clock.set(ns)
             for stale in [s for s in self._controls if s < ns]:
                 del self._controls[stale]
             self._fill(ns, estimate)
             self._publish()
+            self.health.latency.add(time.monotonic() - received)
+
+    def _update(
+        self, ns: int, y: tuple[float, float, float], control: tuple[float, float]
+    ) -> Estimate | None:
+        """observer.update, with the estimate checked against sane bounds.
+
+        An estimate out of bounds (or an update that fails) resets the observer, which then
+        starts again from its initial estimate at this measurement; None if even that fails.
+        """
+        t = time_from_ns(ns)
+        try:
+            estimate = self.observer.update(t, y, control)
+            self._check_estimate(estimate)
+            return estimate
+        except (ValueError, ArithmeticError) as exc:  # RejectedInput is a ValueError
+            self.estimate_resets += 1
+            self.dropouts.flag(t)
+            self.get_logger().warning(
+                f'estimate at t = {t:.3f} s out of bounds or failed ({exc}); '
+                'resetting the observer to its initial estimate',
+                throttle_duration_sec=5.0,
+                throttle_time_source_type=self._steady,
+            )
+        self.observer.reset()
+        try:
+            estimate = self.observer.update(t, y, control)  # the first sample again
+            self._check_estimate(estimate)
+            return estimate
+        except (ValueError, ArithmeticError):
+            self.observer.reset()
+            return None
+
+    def _check_estimate(self, estimate: Estimate) -> None:
+        """Raise RejectedInput unless x-hat, alpha-hat and P are finite and within bounds."""
+        gain = estimate.adaptation_gain
+        if math.isnan(gain):
+            gain = 0.0  # the linear baseline observer has no adaptation gain (NaN by design)
+        self._estimate_check.check((*estimate.state, estimate.alpha, gain))
+
+    def reset(self) -> tuple[bool, str]:
+        """``~/reset``: back to the initial estimate; the next measurement starts over."""
+        self.observer.reset()
+        self._last_ns = None
+        self._pending.clear()
+        self._controls.clear()
+        self._have_estimate = False
+        for check in (self._measurement_check, self._control_check):
+            check.reset()
+        self.dropouts.reset()
+        self.resets += 1
+        return True, 'observer reset to its initial estimate'
+
+    def _status(self) -> tuple[bytes, str, dict[str, object]]:
+        values: dict[str, object] = {
+            'degraded': self.dropouts.degraded,
+            'dropouts': self.dropouts.gaps,
+            'missing_samples': self.dropouts.missing,
+            'estimate_resets': self.estimate_resets,
+            'resets': self.resets,
+            'pending_measurements': len(self._pending),
+        }
+        last = self._last_measurement_wall
+        if last is not None and time.monotonic() - last > SILENCE_WARN_S:
+            return WARN, f'no measurement for {time.monotonic() - last:.1f} s', values
+        if self.dropouts.degraded:
+            return WARN, (f'degraded: {self.dropouts.missing} samples missing in '
+                          f'{self.dropouts.gaps} dropouts so far'), values
+        return OK, '', values
 
     def _fill(self, ns: int, estimate: Estimate) -> None:
         set_stamp(self._state_msg.header.stamp, ns)

@@ -5,4 +5,5 @@
     model: ''                    # physical | paper
     psi_reference_mode: ''       # exact | paper (eq. 18)
     alpha_limit: 0.0             # |alpha-hat| clamp for psi_ref [rad]
+    diagnostics_period: 1.0      # /diagnostics period [s, wall]; 0 = off
     clock_from_stamps: true      # use_sim_time: node clock from sample stamps, no /clock sub

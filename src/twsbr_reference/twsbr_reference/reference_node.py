@@ -6,15 +6,23 @@ one point: positions / velocities / accelerations = (x_r [m], psi_ref [rad], del
 and their first and second time derivatives, time_from_start 0), stamped with the estimate's
 stamp t_k. x_r and delta_r follow the scenario's trapezoidal moves; psi_ref is the
 equilibrium pitch for alpha-hat (``exact``) or eq. (18) (``paper``).
+
+Safety: ``estimated_slope`` is validated (name, length, NaN/Inf, |alpha| <= pi/2, stamps
+that go backwards or jump far ahead); a rejected message is counted by reason and warned
+about (throttled), and no reference goes out for it. ``~/reset`` (``std_srvs/Trigger``)
+forgets the last stamp. Status on ``/diagnostics``.
 """
 
 from __future__ import annotations
+
+import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from twsbr_bringup import topics
+from twsbr_bringup.health import MAX_STAMP_JUMP_S, NodeHealth, create_reset_service
 from twsbr_bringup.params import declare, declare_scenario, scenario_from_parameters
 from twsbr_bringup.runtime import (
     DATA_QOS,
@@ -23,6 +31,7 @@ from twsbr_bringup.runtime import (
     set_stamp,
     stamp_ns,
 )
+from twsbr_core.safety import SLOPE_LIMIT, RejectedInput, VectorCheck
 from twsbr_core.simulation import build_reference
 from twsbr_core.timebase import time_from_ns
 
@@ -48,16 +57,24 @@ class ReferenceNode(Node):
         self._msg = JointTrajectory(joint_names=list(topics.COORDINATES))
         self._point = JointTrajectoryPoint()
         self._pub = self.create_publisher(JointTrajectory, topics.REFERENCE, DATA_QOS)
+        self.health = NodeHealth(self)
+        self._slope_check = self.health.input(topics.ESTIMATED_SLOPE, VectorCheck(
+            topics.SLOPE, 1, (SLOPE_LIMIT,), max_jump=MAX_STAMP_JUMP_S))
         self.create_subscription(JointState, topics.ESTIMATED_SLOPE, self._on_slope, DATA_QOS)
+        create_reset_service(self, self.reset)
 
     def _on_slope(self, msg: JointState) -> None:
-        if len(msg.position) < 1:
-            self.get_logger().error('estimated_slope needs position [alpha-hat]',
-                                    throttle_duration_sec=5.0)
-            return
+        start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        try:
+            (alpha,) = self._slope_check.check(
+                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
+            )
+        except RejectedInput as exc:
+            self.health.rejected(topics.ESTIMATED_SLOPE, exc)
+            return
         self._stamp_clock.set(ns)
-        sample = self.reference.sample(time_from_ns(ns), msg.position[0])
+        sample = self.reference.sample(time_from_ns(ns), alpha)
         positions, rates, accelerations = sample.as_rows()
         point = self._point
         point.positions = positions
@@ -66,6 +83,12 @@ class ReferenceNode(Node):
         set_stamp(self._msg.header.stamp, ns)
         self._msg.points = [point]
         self._pub.publish(self._msg)
+        self.health.latency.add(time.monotonic() - start)
+
+    def reset(self) -> tuple[bool, str]:
+        """``~/reset``: accept any next stamp (the reference itself is stateless)."""
+        self._slope_check.reset()
+        return True, 'reference: stamp order reset'
 
 
 def main(argv: list[str] | None = None) -> int:

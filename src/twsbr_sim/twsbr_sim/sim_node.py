@@ -20,6 +20,11 @@ Modes (parameter ``mode``):
     measurement and ground truth each tick; no ``/clock``. Stamps are the plant time t_k
     (seconds since the start of the run).
 
+Safety: a command that is malformed (length, names), non-finite or absurd (> 1e4 N m) is
+rejected and counted; one over ``torque_limit`` (per wheel) is clamped to it and counted. In
+real time, with no valid command for ``hold_timeout`` wall seconds the held torque becomes zero
+(a dead controller must not leave the last torque on). Status on ``/diagnostics``.
+
 The run ends at the scenario duration or when |psi| exceeds
 :data:`twsbr_core.simulation.FALL_PITCH` (a fall is logged; the exit status is 0 either way).
 """
@@ -38,6 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray
 
 from twsbr_bringup import topics
+from twsbr_bringup.health import ERROR, OK, WARN, NodeHealth
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
 from twsbr_bringup.runtime import (
     CLOCK_QOS,
@@ -48,6 +54,7 @@ from twsbr_bringup.runtime import (
     set_stamp,
     stamp_ns,
 )
+from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck, Watchdog, clamp_torques
 from twsbr_core.simulation import FALL_PITCH, build_plant
 from twsbr_core.timebase import period_ns, time_from_ns
 
@@ -113,6 +120,16 @@ class SimNode(Node):
             self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
             'Realtime: joint order of wheel_effort_commands data (names with left / right).',
         )
+        torque_limit = declare(
+            self, 'torque_limit', 0.0,
+            'Per-wheel |C_L|, |C_R| limit [N m] of the actuators: a command over it is clamped '
+            '(and counted) (0 = scenario controller limit).', float_range=positive_range(),
+        )
+        self.hold_timeout = declare(
+            self, 'hold_timeout', 0.2,
+            'Realtime: zero torque when no valid wheel_effort_commands came for this long '
+            '[s, wall clock] (0 = hold the last command forever).', float_range=(0.0, 3600.0),
+        )
         if self.mode not in MODES:
             raise ValueError(f"parameter 'mode' must be one of {MODES}, got {self.mode!r}")
         self._left_index, self._right_index = topics.wheel_order(wheel_joints)
@@ -126,6 +143,13 @@ class SimNode(Node):
             noise_seed=seed,
         )
         self.plant = build_plant(self.scenario)
+        self.torque_limit = torque_limit or self.scenario.controller.torque_limit
+        self.health = NodeHealth(self, self._status)
+        self.clamped = 0  # commands clamped to the torque limit
+        self.max_applied = 0.0  # largest |C_L|, |C_R| [N m] the plant was integrated with
+        self.hold_timeouts = 0  # realtime: outages after which the torque went to zero
+        self._command_dog = Watchdog(self.hold_timeout)
+        self._hold_expired = False
         self._step_ns = period_ns(self.scenario.control_rate)
         self._period = time_from_ns(self._step_ns)
         # Same sample count as the offline simulator.
@@ -158,6 +182,10 @@ class SimNode(Node):
             self._effort_sub = self.create_subscription(
                 JointState, topics.CONTROL_EFFORT, self._on_control_effort, DATA_QOS
             )
+            # [C_psi, C_delta, C_L, C_R]; the wheel names are the controller's: only the first
+            # two names are checked.
+            self._command_check = self.health.input(topics.CONTROL_EFFORT, VectorCheck(
+                ('psi', 'delta'), 4, (EFFORT_LIMIT,) * 4))
             # With a recorder: hold sample 0 until it reports it saw all of it.
             self._priming = self.wait_for_monitor
             self._recorder_ready = not self.wait_for_monitor
@@ -171,6 +199,8 @@ class SimNode(Node):
             self._cmd_sub = self.create_subscription(
                 Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS, self._on_wheel_command, DATA_QOS
             )
+            self._command_check = self.health.input(
+                topics.WHEEL_EFFORT_COMMANDS, VectorCheck((), 2, (EFFORT_LIMIT,) * 2))
         self._tick = None
         self._ready_since: float | None = None
         self._last_progress = 0.0
@@ -307,22 +337,33 @@ class SimNode(Node):
             self._last_progress = now
             self._publish_sample(with_clock=True)
 
+    def _limited(self, c_left: float, c_right: float) -> tuple[float, float]:
+        """(C_L, C_R) [N m] clamped to the torque limit (counted when that changes them)."""
+        c_left, c_right, changed = clamp_torques(c_left, c_right, self.torque_limit)
+        if changed:
+            self.clamped += 1
+            self.get_logger().warning(
+                f'command over the torque limit {self.torque_limit:g} N m: clamped '
+                f'({self.clamped} so far)', throttle_duration_sec=5.0,
+                throttle_time_source_type=self._steady,
+            )
+        return c_left, c_right
+
     def _on_control_effort(self, msg: JointState) -> None:
+        try:
+            _, _, c_left, c_right = self._command_check.check(msg.effort, msg.name[:2])
+        except RejectedInput as exc:
+            self.health.rejected(topics.CONTROL_EFFORT, exc)
+            return
         if not self._running or stamp_ns(msg.header.stamp) != self._k_ns:
             return  # before start, after the end, or a stale / duplicate command
-        effort = msg.effort
-        if len(effort) < 4:
-            self.get_logger().error(
-                'control_effort needs effort [C_psi, C_delta, C_L, C_R]',
-                throttle_duration_sec=5.0,
-            )
-            return
+        c_left, c_right = self._limited(c_left, c_right)
         if self._priming:
-            self._first_command = (effort[2], effort[3])
+            self._first_command = (c_left, c_right)
             if not self._recorder_ready:
                 return
             self._priming = False
-        self._step(effort[2], effort[3])
+        self._step(c_left, c_right)
 
     def _on_recorder_ready(self, msg: Empty) -> None:
         self._recorder_ready = True
@@ -340,6 +381,7 @@ class SimNode(Node):
         if self.k + 1 >= self.n_samples:
             self._finish('end of scenario')
             return
+        self.max_applied = max(self.max_applied, abs(c_left), abs(c_right))
         self.plant.advance(time_from_ns((self.k + 1) * self._step_ns) - self._t, c_left, c_right)
         self.k += 1
         self._sample()
@@ -348,17 +390,28 @@ class SimNode(Node):
     # ------------------------------------------------------------------------------------
     # Realtime.
     def _on_wheel_command(self, msg: Float64MultiArray) -> None:
-        data: Sequence[float] = msg.data
-        if len(data) != 2 or not all(math.isfinite(v) for v in data):
-            self.get_logger().error(
-                'wheel_effort_commands needs 2 finite torques [N m]', throttle_duration_sec=5.0
-            )
+        try:
+            data: Sequence[float] = self._command_check.check(msg.data)
+        except RejectedInput as exc:
+            self.health.rejected(topics.WHEEL_EFFORT_COMMANDS, exc)
             return
-        self._held = (data[self._left_index], data[self._right_index])
+        self._held = self._limited(data[self._left_index], data[self._right_index])
+        self._command_dog.feed(time.monotonic())
+        self._hold_expired = False
 
     def _on_tick(self) -> None:
         if self._finished:
             return
+        if self.hold_timeout > 0 and self._command_dog.expired(time.monotonic()):
+            if not self._hold_expired and self._command_dog.last is not None:
+                self.hold_timeouts += 1
+                self.get_logger().warning(
+                    f'no valid wheel_effort_commands for {self.hold_timeout:g} s; zero torque',
+                    throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
+                )
+            self._hold_expired = True
+            self._held = (0.0, 0.0)
+        self.max_applied = max(self.max_applied, *(abs(c) for c in self._held))
         self.plant.advance(time_from_ns((self.k + 1) * self._step_ns) - self._t, *self._held)
         self.k += 1
         self._sample()
@@ -370,6 +423,27 @@ class SimNode(Node):
             self._finish('end of scenario')
         if self._finished and self._tick is not None:
             self._tick.cancel()
+
+
+    def _status(self) -> tuple[bytes, str, dict[str, object]]:
+        values: dict[str, object] = {
+            'sample': self.k,
+            't_s': f'{self._t:.3f}',
+            'fell': self.fell,
+            'finished': self._finished,
+            'commands_clamped': self.clamped,
+            'max_applied_torque_Nm': f'{self.max_applied:.6f}',
+            'torque_limit_Nm': self.torque_limit,
+        }
+        if not self._lockstep:
+            values['hold_timeouts'] = self.hold_timeouts
+            values['command_age_s'] = f'{self._command_dog.age(time.monotonic()):.3f}'
+            values['held_torque_Nm'] = f'{self._held[0]:.3f}, {self._held[1]:.3f}'
+        if self.fell:
+            return ERROR, f'robot fell at t = {self._t:.3f} s', values
+        if self._running and self._hold_expired:
+            return WARN, f'no valid command for > {self.hold_timeout:g} s: zero torque', values
+        return OK, '', values
 
 
 def main(argv: list[str] | None = None) -> int:
