@@ -32,8 +32,11 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-#: Depth of the subscriptions of the recorder and of echo (1 s of a 1 kHz topic).
-SUBSCRIPTION_DEPTH = 1000
+#: Depth of the subscriptions of the recorder and of echo: 20 s of a 1 kHz topic. The DDS
+#: reader acknowledges a sample when it enters this history, not when Python takes it, so a
+#: deep history lets a recorder starved of CPU fall behind a lockstep graph (which runs as
+#: fast as it can) without losing samples; memory is only used while it lags.
+SUBSCRIPTION_DEPTH = 20000
 
 
 class TypeNameError(ValueError):
