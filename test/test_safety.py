@@ -137,9 +137,11 @@ def test_supervisor_latches_on_a_sample_time_gap_and_on_the_wall_clock():
     assert sup.latch.reason == "stale_estimate"
     ok, message = sup.reset(now=200.0)
     assert ok and "stale_estimate" in message and not sup.latch.active
-    assert not sup.check_clock(200.5)
-    assert sup.check_clock(200.51)  # nothing for 0.51 s of wall time after the reset
-    assert not sup.on_sample(5.0, 0.0, now=200.6)  # stays latched: no implicit resume
+    assert not sup.check_clock(300.0)  # re-armed by the next sample, as at start-up
+    assert sup.on_sample(5.0, 0.0, now=300.0)  # no gap check across the reset either
+    assert not sup.check_clock(300.5)
+    assert sup.check_clock(300.51)  # nothing for 0.51 s of wall time
+    assert not sup.on_sample(5.005, 0.0, now=300.6)  # stays latched: no implicit resume
 
 
 def test_supervisor_wall_clock_check_waits_for_the_first_sample():

@@ -12,7 +12,6 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-
 #: |value| beyond which a coordinate is absurd rather than merely bad: x [m], psi [rad]
 #: (upside down at most), delta [rad] (about 1600 turns).
 POSITION_LIMITS = (1.0e3, math.pi, 1.0e4)
@@ -302,7 +301,9 @@ class TorqueSupervisor:
     def reset(self, now: float) -> tuple[bool, str]:
         """Clear the fault, unless the last estimate still says the robot is down.
 
-        The stale checks restart from ``now`` (an estimate must follow within the timeout).
+        The stale checks start again with the next control sample, as at start-up: until
+        then no torque is computed, so the last command (zero, while latched) stands.
+        ``now`` [s] is the caller's clock (kept for the interface; nothing is timed from it).
         Returns (success, message) for a ``std_srvs/Trigger`` response.
         """
         if not abs(self.last_psi) <= self.fall_pitch:
@@ -312,8 +313,7 @@ class TorqueSupervisor:
             )
         reason = self.latch.reset()
         self._last_stamp = None
-        if self._last_clock is not None:
-            self._last_clock = now
+        self._last_clock = None
         return True, f"cleared fault: {reason}" if reason else "no fault was latched"
 
 
