@@ -164,15 +164,17 @@ class Probe(Node):
 
 def fault_scenario(directory: Path) -> Path:
     """Scenario 1 in operation rather than its violent start (psi(0) = 0.5 rad saturates the
-    wheels for 0.1 s, and then any start-up latency makes it fall): from psi = 0.05 rad with a
-    matching initial estimate, a 1 m move from t = 1 s and a 0.05 rad slope from t = 2 s; the
-    paper's disturbances stay."""
+    wheels for 0.1 s, and then any start-up latency makes it fall): upright, with a matching
+    initial estimate, a 1 m move from t = 1 s and a 0.05 rad slope from t = 2 s; the paper's
+    disturbances stay. Upright, the robot needs about a second to fall without torque, which
+    covers a late first command on a loaded machine (DDS matching after the sim's start-up
+    barrier)."""
     data = yaml.safe_load(
         (Path(twsbr_core.__file__).parent / "scenarios" / "paper_scenario_1.yaml").read_text()
     )
     data["name"] = "fault_injection"
-    data["initial_state"] = [0.0, 0.05, 0.0, 0.0, 0.0, 0.0]
-    data["observer"]["initial_estimate"] = [0.0, 0.05, 0.0, 0.0, 0.0, 0.0]
+    data["initial_state"] = [0.0] * 6
+    data["observer"]["initial_estimate"] = [0.0] * 6
     data["reference"]["x"]["moves"] = [
         {"start": 1.0, "distance": 1.0, "max_speed": 0.5, "max_acceleration": 0.5}
     ]

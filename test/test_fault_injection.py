@@ -99,7 +99,8 @@ class Delayed(Fault):
 
 
 class WrongLength(Fault):
-    """With every measurement, one wrong-length message on each input topic of the graph."""
+    """With every measurement, one wrong-length message on each input topic of the graph
+    (after the real one: the stamp order stays intact, only the length is wrong)."""
 
     def __init__(self) -> None:
         self.pubs: dict[str, Any] | None = None
@@ -116,8 +117,10 @@ class WrongLength(Fault):
                     (topics.WHEEL_EFFORT_COMMANDS, Float64MultiArray),
                 )
             }
-        send(copy_with(msg, [0.0, 0.0]))
         send(msg)
+        if t < FAULT_START_S:
+            return
+        send(copy_with(msg, [0.0, 0.0]))
         h, names = msg.header, list(topics.COORDINATES)
         pubs = self.pubs
         pubs[topics.CONTROL_EFFORT].publish(
