@@ -222,7 +222,7 @@ def test_sim_clamps_over_limit_commands_rejects_garbage_and_zeroes_after_hold_ti
         assert h.spin_until(lambda: cmd.get_subscription_count() >= 1 and node.k > 0)
         cmd.publish(Float64MultiArray(data=[35.0, -3.0]))
         assert h.spin_until(lambda: node._held != (0.0, 0.0))
-        assert node._held == (20.0, -3.0) and node.clamped == 1
+        assert node._held == (20.0, -3.0) and node._limited.count == 1
         for bad in ([math.nan, 0.0], [1.0, 2.0, 3.0], [1e9, 0.0]):
             cmd.publish(Float64MultiArray(data=bad))
         assert h.spin_until(lambda: node._command_check.rejected_total >= 3)
@@ -232,5 +232,37 @@ def test_sim_clamps_over_limit_commands_rejects_garbage_and_zeroes_after_hold_ti
         assert node._held == (20.0, -3.0)
         assert h.spin_until(lambda: node._held == (0.0, 0.0), timeout=2.0)  # hold timeout
         assert node.hold_timeouts == 1 and node.max_applied == 20.0
+    finally:
+        h.close()
+
+
+def test_adapter_clamps_and_counts_commands_one_to_one(context: Context) -> None:
+    from twsbr_ros2_control.adapter_node import AdapterNode
+
+    node = AdapterNode(
+        context=context,
+        parameter_overrides=[
+            Parameter("effort_controller", value="wheels"),
+            Parameter("torque_limit", value=20.0),
+        ],
+    )
+    h = Harness(context, node)
+    try:
+        out = h.sub(Float64MultiArray, "/wheels/commands")
+        cmd = h.pub(Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS)
+        assert h.spin_until(
+            lambda: (
+                cmd.get_subscription_count() >= 1
+                and h.probe.count_publishers("/wheels/commands") >= 1
+            )
+        )
+        time.sleep(0.3)
+        for data in ([35.0, -3.0], [math.inf, 0.0], [1.0], [5.0, 6.0]):
+            cmd.publish(Float64MultiArray(data=data))
+        assert h.spin_until(lambda: len(out) >= 4)
+        # one output per command (lockstep pairs them by count); invalid ones as zeros
+        assert [list(m.data) for m in out] == [[20.0, -3.0], [0.0, 0.0], [0.0, 0.0], [5.0, 6.0]]
+        assert node._limited.count == 1
+        assert dict(node._command_check.rejected) == {"non_finite": 1, "length": 1}
     finally:
         h.close()

@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
-from twsbr_core.safety import MeanMax, RejectedInput, VectorCheck
+from twsbr_core.safety import MeanMax, RejectedInput, VectorCheck, clamp_torques
 
 from .params import declare
 
@@ -140,6 +140,35 @@ class NodeHealth:
         msg = DiagnosticArray(status=[self.status()])
         msg.header.stamp = self._node.get_clock().now().to_msg()
         self._pub.publish(msg)
+
+
+class TorqueClamp:
+    """The per-wheel torque limit of a node that drives the actuators: clamps, counts, warns.
+
+    Args:
+        node: the node (for its logger).
+        limit: |C_L|, |C_R| limit [N m]; 0 = no limit.
+    """
+
+    def __init__(self, node: Node, limit: float) -> None:
+        self._node = node
+        self.limit = limit
+        self.count = 0  # commands clamped
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def __call__(self, c_left: float, c_right: float) -> tuple[float, float]:
+        """(C_L, C_R) [N m] within the limit (finite inputs: the callers validated them)."""
+        if self.limit <= 0:
+            return c_left, c_right
+        c_left, c_right, changed = clamp_torques(c_left, c_right, self.limit)
+        if changed:
+            self.count += 1
+            self._node.get_logger().warning(
+                f"command over the torque limit {self.limit:g} N m: clamped ({self.count} so far)",
+                throttle_duration_sec=WARN_PERIOD_S,
+                throttle_time_source_type=self._steady,
+            )
+        return c_left, c_right
 
 
 def create_reset_service(node: Node, reset: Callable[[], tuple[bool, str]]) -> None:

@@ -16,4 +16,6 @@
     pairing: ''                  # exact | latest ('' = exact with use_sim_time, else latest)
     max_imu_age: 0.05            # latest pairing: max |stamp difference| [s]
     command_timeout: 0.5         # wall time: zero efforts after this long without commands [s]
+    torque_limit: 100.0          # per-wheel limit [N m], commands over it clamped (0 = none)
+    diagnostics_period: 1.0      # /diagnostics period [s, wall]; 0 = off
     sensor_qos: reliable         # reliable | best_effort

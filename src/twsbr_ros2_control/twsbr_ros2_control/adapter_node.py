@@ -32,7 +32,10 @@ into psi, which was enough to make the MuJoCo robot fall in real time. Default: 
 Safety (wall time only): with no ``wheel_effort_commands`` for ``command_timeout`` seconds the
 adapter commands zero efforts once per outage (an effort controller holds its last command
 forever). Every command is forwarded one-to-one (an invalid one as zeros), so lockstep
-drivers can pair commands with samples by count.
+drivers can pair commands with samples by count. A command that is malformed, non-finite or
+absurd (> 1e4 N m) is rejected (counted by reason, forwarded as zeros); one over
+``torque_limit`` is clamped to it (counted). Status, with the rejected measurements, on
+``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -48,9 +51,11 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from twsbr_bringup import topics
+from twsbr_bringup.health import OK, WARN, NodeHealth, TorqueClamp
 from twsbr_bringup.params import declare
 from twsbr_bringup.runtime import DATA_QOS, run_node, stamp_ns, use_sim_time
 from twsbr_core.params import ConfigError
+from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck
 
 from .kinematics import Odometry, WheelGeometry, joint_indices
 
@@ -117,6 +122,11 @@ class AdapterNode(Node):
             'Wall time only: command zero efforts after this long without '
             'wheel_effort_commands [s] (0 = never).', float_range=(0.0, 3600.0),
         )
+        self.torque_limit = declare(
+            self, 'torque_limit', 100.0,
+            'Per-wheel |C_L|, |C_R| limit [N m]: a command over it is clamped (and counted) '
+            '(0 = no limit).', float_range=(0.0, EFFORT_LIMIT),
+        )
         sensor_qos = declare(self, 'sensor_qos', 'reliable',
                              'QoS reliability of the joint_states / imu subscriptions: reliable '
                              '(lockstep: nothing dropped) | best_effort (matches any publisher).')
@@ -169,6 +179,11 @@ class AdapterNode(Node):
         self.create_subscription(Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS,
                                  self._on_wheel_command, DATA_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.health = NodeHealth(self, self._status)
+        self._command_check = self.health.input(
+            topics.WHEEL_EFFORT_COMMANDS, VectorCheck((), 2, (EFFORT_LIMIT,) * 2))
+        self._limited = TorqueClamp(self, self.torque_limit)
+        self.measurements_rejected = 0  # joint_states / imu pairs that gave no measurement
         self._last_command_wall: float | None = None
         self._zeroed = False
         if not use_sim_time(self) and self.command_timeout > 0:
@@ -230,6 +245,7 @@ class AdapterNode(Node):
     def _emit(self, joints: JointState, imu: Imu) -> None:
         idx = self._wheel_indices(joints.name)
         if idx is None or len(joints.position) < len(joints.name):
+            self.measurements_rejected += 1
             self.get_logger().error(
                 f'joint_states needs positions of {self._state_names}, got {list(joints.name)}',
                 throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
@@ -246,6 +262,7 @@ class AdapterNode(Node):
             x, psi, delta = self.odometry.update(enc_l, enc_r, (q.x, q.y, q.z, q.w),
                                                  pitch_lead=psi_rate * lead)
         except ValueError as exc:
+            self.measurements_rejected += 1
             self.get_logger().error(f'measurement rejected: {exc}', throttle_duration_sec=5.0,
                                     throttle_time_source_type=self._steady)
             return
@@ -272,17 +289,28 @@ class AdapterNode(Node):
         self._cmd_pub.publish(self._cmd_msg)
 
     def _on_wheel_command(self, msg: Float64MultiArray) -> None:
-        data = msg.data
         self._last_command_wall = time.monotonic()
         self._zeroed = False
-        if len(data) != 2 or not all(math.isfinite(v) for v in data):
-            self.get_logger().error(
-                'wheel_effort_commands needs 2 finite torques [N m]; commanding zero',
-                throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
-            )
+        try:
+            data = self._command_check.check(msg.data)
+        except RejectedInput as exc:
+            self.health.rejected(topics.WHEEL_EFFORT_COMMANDS, exc)
             self._publish_efforts(0.0, 0.0)  # forwarded one-to-one all the same
             return
-        self._publish_efforts(data[self._left], data[self._right])
+        self._publish_efforts(*self._limited(data[self._left], data[self._right]))
+
+    def _status(self) -> tuple[bytes, str, dict[str, object]]:
+        last = self._last_command_wall
+        values: dict[str, object] = {
+            'commands_clamped': self._limited.count,
+            'measurements_rejected': self.measurements_rejected,
+            'torque_limit_Nm': self.torque_limit,
+            'command_age_s': 'inf' if last is None else f'{time.monotonic() - last:.3f}',
+            'zeroed_by_timeout': self._zeroed,
+        }
+        if self._zeroed:
+            return WARN, f'no command for > {self.command_timeout:g} s: zero effort', values
+        return OK, '', values
 
     def _on_watchdog(self) -> None:
         last = self._last_command_wall

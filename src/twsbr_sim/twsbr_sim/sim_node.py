@@ -43,7 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray
 
 from twsbr_bringup import topics
-from twsbr_bringup.health import ERROR, OK, WARN, NodeHealth
+from twsbr_bringup.health import ERROR, OK, WARN, NodeHealth, TorqueClamp
 from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
 from twsbr_bringup.runtime import (
     CLOCK_QOS,
@@ -54,7 +54,7 @@ from twsbr_bringup.runtime import (
     set_stamp,
     stamp_ns,
 )
-from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck, Watchdog, clamp_torques
+from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck, Watchdog
 from twsbr_core.simulation import FALL_PITCH, build_plant
 from twsbr_core.timebase import period_ns, time_from_ns
 
@@ -145,7 +145,7 @@ class SimNode(Node):
         self.plant = build_plant(self.scenario)
         self.torque_limit = torque_limit or self.scenario.controller.torque_limit
         self.health = NodeHealth(self, self._status)
-        self.clamped = 0  # commands clamped to the torque limit
+        self._limited = TorqueClamp(self, self.torque_limit)
         self.max_applied = 0.0  # largest |C_L|, |C_R| [N m] the plant was integrated with
         self.hold_timeouts = 0  # realtime: outages after which the torque went to zero
         self._command_dog = Watchdog(self.hold_timeout)
@@ -337,18 +337,6 @@ class SimNode(Node):
             self._last_progress = now
             self._publish_sample(with_clock=True)
 
-    def _limited(self, c_left: float, c_right: float) -> tuple[float, float]:
-        """(C_L, C_R) [N m] clamped to the torque limit (counted when that changes them)."""
-        c_left, c_right, changed = clamp_torques(c_left, c_right, self.torque_limit)
-        if changed:
-            self.clamped += 1
-            self.get_logger().warning(
-                f'command over the torque limit {self.torque_limit:g} N m: clamped '
-                f'({self.clamped} so far)', throttle_duration_sec=5.0,
-                throttle_time_source_type=self._steady,
-            )
-        return c_left, c_right
-
     def _on_control_effort(self, msg: JointState) -> None:
         try:
             _, _, c_left, c_right = self._command_check.check(msg.effort, msg.name[:2])
@@ -431,7 +419,7 @@ class SimNode(Node):
             't_s': f'{self._t:.3f}',
             'fell': self.fell,
             'finished': self._finished,
-            'commands_clamped': self.clamped,
+            'commands_clamped': self._limited.count,
             'max_applied_torque_Nm': f'{self.max_applied:.6f}',
             'torque_limit_Nm': self.torque_limit,
         }
