@@ -70,6 +70,7 @@ class RunResult:
     max_applied_torque: float  # [N m], from the simulator's diagnostics
     max_commanded_torque: float  # [N m], over the wheel_effort_commands the probe saw
     psi_final_max: float  # max |psi| [rad] over the last second before ``duration``
+    last_command: tuple[float, ...] | None  # the controller's last wheel command
     diagnostics: dict[str, dict[str, str]]  # node -> last status values
     levels: dict[str, int]
     returncodes: dict[str, int | None]
@@ -97,9 +98,19 @@ class Probe(Node):
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.levels: dict[str, int] = {}
         self._meas_pub = self.create_publisher(JointState, topics.MEASURED_POSITIONS, DATA_QOS)
-        # The simulator starts once it sees a subscriber of its (remapped) measurements: make
-        # that subscription only when the forwarded measurements reach the observer.
-        self._link_timer = self.create_timer(0.05, self._link_when_matched)
+        # The simulator starts once it sees a subscriber of its (remapped) measurements. Make
+        # that subscription only once the whole chain answers: sample 0 of the upright robot
+        # (what the simulator will measure first: a resend to the nodes) is sent until a wheel
+        # command comes back, then 0.5 s more for the simulator's own links to match; and it
+        # goes on until the simulator's first sample, or the controller would rightly latch a
+        # stale estimate across the pause. The
+        # count-based start-up barrier of the simulator alone can leave a link unmatched for
+        # over a second on a loaded machine, and the robot falls before the first command.
+        self._prime = JointState(name=list(topics.COORDINATES), position=[0.0, 0.0, 0.0])
+        self._primed_at: float | None = None
+        self._linked = False
+        self._raw_seen = False
+        self._link_timer = self.create_timer(0.05, self._link_when_answered)
         self.create_subscription(JointState, topics.GROUND_TRUTH_STATE, self._on_truth, DATA_QOS)
         self.create_subscription(
             Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS, self._on_command, DATA_QOS
@@ -112,10 +123,19 @@ class Probe(Node):
         self._delayer = threading.Thread(target=self._run_delayer, daemon=True)
         self._delayer.start()
 
-    def _link_when_matched(self) -> None:
-        if self._meas_pub.get_subscription_count() >= 1:
-            self._link_timer.cancel()
+    def _link_when_answered(self) -> None:
+        if self._linked:
+            if self._raw_seen:
+                self._link_timer.cancel()
+                return
+        elif self._primed_at is None:
+            if self.commands:
+                self._primed_at = time.monotonic()
+        elif time.monotonic() - self._primed_at > 0.5:
+            self._linked = True
             self.create_subscription(JointState, RAW_MEASUREMENTS, self._on_raw, DATA_QOS)
+        if self._meas_pub.get_subscription_count() >= 1:
+            self._meas_pub.publish(self._prime)
 
     def send(self, msg: JointState) -> None:
         self._meas_pub.publish(msg)
@@ -147,6 +167,7 @@ class Probe(Node):
         self._delayer.join(timeout=2.0)
 
     def _on_raw(self, msg: JointState) -> None:
+        self._raw_seen = True
         self.fault.measurement(msg, stamp_ns(msg.header.stamp) * 1e-9, self.send, self)
 
     def _on_truth(self, msg: JointState) -> None:
@@ -287,18 +308,19 @@ def run_graph(
     finals = [abs(psi) for t, psi in probe.psi if duration - 1.0 <= t <= duration]
     # The controller's commands: two finite values within the sanity bound (the flood's
     # garbage never is; a plausible-looking one would be indistinguishable, so it sends none).
-    commanded = [
-        abs(v)
+    controller_commands = [
+        c
         for c in probe.commands
         if len(c) == 2 and all(math.isfinite(v) and abs(v) <= EFFORT_LIMIT for v in c)
-        for v in c
     ]
+    commanded = [abs(v) for c in controller_commands for v in c]
     return RunResult(
         fell=sim.get("fell") == "True",
         finished=sim.get("finished") == "True",
         sample=int(sim.get("sample", "0")),
         max_applied_torque=float(sim.get("max_applied_torque_Nm", "nan")),
         max_commanded_torque=max(commanded, default=0.0),
+        last_command=controller_commands[-1] if controller_commands else None,
         psi_final_max=max(finals, default=math.nan),
         diagnostics=probe.diagnostics,
         levels=probe.levels,
