@@ -24,7 +24,7 @@ from twsbr_bringup import topics
 from twsbr_bringup.health import DIAGNOSTICS, DIAGNOSTICS_QOS, statuses_named, values_of
 from twsbr_bringup.runtime import DATA_QOS, set_stamp
 from twsbr_controller.controller_node import ControllerNode
-from twsbr_observer.observer_node import ObserverNode
+from twsbr_observer.observer_node import MAX_BUFFERED, ObserverNode
 from twsbr_sim.sim_node import SimNode
 
 pytestmark = pytest.mark.ros
@@ -154,6 +154,19 @@ def test_controller_counts_garbage_latches_on_invalid_and_fallen_estimates_and_r
         assert list(efforts[-1].effort) == [0.0] * 4 and node.supervisor.latch.reason == "fallen"
         response = h.call_reset("twsbr_controller")
         assert not response.success and "refused" in response.message
+        # The robot is stood up and the simulator restarted: its stamps begin again at 0.
+        # The refused reset forgot the stamp order, so the upright estimates get through,
+        # still answered with zero torque, and the next reset succeeds.
+        n = len(efforts)
+        sample(0, psi=0.05)
+        assert h.spin_until(lambda: len(efforts) > n)
+        assert list(efforts[-1].effort) == [0.0] * 4 and node.supervisor.latch.active
+        response = h.call_reset("twsbr_controller")
+        assert response.success, response.message
+        n = len(efforts)
+        sample(1, psi=0.05)
+        assert h.spin_until(lambda: len(efforts) > n)
+        assert any(efforts[-1].effort)
     finally:
         h.close()
 
@@ -199,6 +212,36 @@ def test_observer_keeps_estimates_bounded_and_counts_bad_measurements(context: C
         assert response.success and node.resets == 1
         meas.publish(_joint_state(0, NAMES, (0.0, 0.05, 0.0)))  # any stamp after a reset
         assert h.spin_until(lambda: len(states) >= 7)
+    finally:
+        h.close()
+
+
+def test_observer_buffers_stay_bounded_under_a_flood_of_plausible_messages(
+    context: Context,
+) -> None:
+    """Lockstep: measurements wait for their commands; neither queue grows without bound."""
+    node = ObserverNode(context=context, parameter_overrides=[
+        Parameter("use_sim_time", value=True)])  # fmt: skip
+    h = Harness(context, node)
+    try:
+        meas = h.pub(JointState, topics.MEASURED_POSITIONS)
+        control = h.pub(JointState, topics.CONTROL_EFFORT)
+        assert h.spin_until(
+            lambda: min(p.get_subscription_count() for p in (meas, control)) >= 1
+        )
+        time.sleep(0.3)
+        flood = 3 * MAX_BUFFERED
+        for k in range(flood):  # commands 1 us apart, for samples never measured
+            msg = _joint_state(k * 1000 + 1, ["psi", "delta"], (), effort=(0.0,) * 4)
+            control.publish(msg)
+        for k in range(flood):  # measurements whose commands never come
+            meas.publish(_joint_state(k * STEP_NS, NAMES, (0.0, 0.05, 0.0)))
+        check = node._measurement_check
+        assert h.spin_until(lambda: check.accepted + check.rejected_total >= flood)
+        assert h.spin_until(lambda: node._control_check.accepted >= flood)
+        assert len(node._controls) <= MAX_BUFFERED
+        assert len(node._pending) <= MAX_BUFFERED
+        assert check.rejected.get("queue_full", 0) >= 1
     finally:
         h.close()
 

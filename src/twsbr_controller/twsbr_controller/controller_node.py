@@ -330,14 +330,18 @@ class ControllerNode(Node):
             self._publish_zero_wheels()
 
     def reset(self) -> tuple[bool, str]:
-        """``~/reset``: clear the latched fault and start pairing afresh (any next stamp)."""
+        """``~/reset``: clear the latched fault and start pairing afresh (any next stamp).
+
+        Pairing and stamp order start afresh even when the reset is refused (robot down):
+        after a restarted simulator its stamps begin again at 0, and the new estimates must
+        get through to show that the robot is up, or no reset could ever succeed.
+        """
         ok, message = self.supervisor.reset(time.monotonic())
-        if ok:
-            for buffer in (self._states, self._alphas, self._references):
-                buffer.clear()
-            for check in (self._state_check, self._slope_check, self._reference_check):
-                check.reset()
-            self._last_ns = -1
+        for buffer in (self._states, self._alphas, self._references):
+            buffer.clear()
+        for check in (self._state_check, self._slope_check, self._reference_check):
+            check.reset()
+        self._last_ns = -1
         return ok, message
 
     def _status(self) -> tuple[bytes, str, dict[str, object]]:

@@ -83,7 +83,8 @@ class VectorCheck:
 
     def _check(self, values, names, stamp, now, allow_repeat):  # noqa: ANN001, ANN202
         if names is not None and self.names and list(names) != list(self.names):
-            raise RejectedInput("names", f"expected {list(self.names)}, got {list(names)}")
+            got = list(names[:8]) + (["..."] if len(names) > 8 else [])  # a flood: short text
+            raise RejectedInput("names", f"expected {list(self.names)}, got {got}")
         if len(values) != self.length:
             raise RejectedInput("length", f"expected {self.length} values, got {len(values)}")
         floats = tuple(float(v) for v in values)

@@ -66,6 +66,9 @@ GAIN_LIMIT = 1.0e6
 #: Diagnostics: no measurement for this long [s, wall clock] after the first is a warning.
 SILENCE_WARN_S = 1.0
 
+#: Most measurements waiting for their command, and commands kept for pairing (lockstep).
+MAX_BUFFERED = 200
+
 
 class ObserverNode(Node):
     """Adaptive observer node (see the module docstring for the topics)."""
@@ -102,6 +105,7 @@ class ObserverNode(Node):
         self._stamp_clock = declare_clock_from_stamps(self)
 
         self._last_ns: int | None = None  # stamp of the last processed measurement
+        # Both bounded by MAX_BUFFERED, so a flood of plausible messages cannot grow them.
         self._pending: deque[tuple[int, tuple[float, float, float], float]] = deque()
         self._controls: dict[int, tuple[float, float]] = {}  # stamp -> (C_psi, C_delta)
         self._latest_control = (0.0, 0.0)
@@ -138,6 +142,10 @@ class ObserverNode(Node):
     def _on_measurement(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        if len(self._pending) >= MAX_BUFFERED:  # a legitimate graph has one or two waiting
+            self.health.rejected(topics.MEASURED_POSITIONS, self._measurement_check.reject(
+                'queue_full', f'{MAX_BUFFERED} samples already wait for their commands'))
+            return
         try:
             # Equal stamps pass: a resend (lockstep republishes a sample) is answered below.
             x, psi, delta = self._measurement_check.check(
@@ -169,6 +177,8 @@ class ObserverNode(Node):
         self._latest_control = control
         if self._last_ns is None or ns >= self._last_ns:
             self._controls[ns] = control
+            if len(self._controls) > MAX_BUFFERED:  # commands for samples never measured
+                del self._controls[min(self._controls)]
         if self._pending:
             self._process()
 
