@@ -30,7 +30,6 @@ from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time as RclpyTime
@@ -41,33 +40,10 @@ from twsbr_core.timebase import NS_PER_S, split_ns
 
 from .executors import make_executor
 from .params import declare
+from .qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS  # noqa: F401 - re-exported for the nodes
 
 #: The simulated-time topic (absolute).
 CLOCK_TOPIC = '/clock'
-
-#: Lockstep data path: nothing dropped.
-DATA_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-)
-
-#: Simulated clock.
-CLOCK_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-)
-
-#: One-shot status messages (recorder_ready): late joiners get the last one.
-LATCHED_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-)
 
 #: Longest single executor call [s] of :func:`spin_until` (bounds the reaction to SIGINT).
 SPIN_SLICE_S = 0.2

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import place_poles
 
 from . import kernels
 from .models import PlantModel
@@ -99,6 +98,10 @@ def coupled_surface_coefficients(
     s ~ w + K [x, z, psi], normalized so psi' has coefficient 1. On s = 0 the errors then
     decay with exactly the chosen ``poles``.
     """
+    # scipy.signal takes about 0.9 s to import: only the controller's construction needs it,
+    # not every process that reads a scenario (sim, observer, reference, recorder).
+    from scipy.signal import place_poles
+
     psi0 = model.equilibrium_pitch(alpha)
     h = 1e-6
     f1p, f2p, *_ = model.terms(psi0 + h, 0.0, alpha)

@@ -54,7 +54,7 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Empty
 
 from twsbr_bringup import topics
-from twsbr_bringup.runtime import LATCHED_QOS
+from twsbr_bringup.qos import LATCHED_QOS
 
 from . import msgtypes
 
