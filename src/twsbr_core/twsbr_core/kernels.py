@@ -533,20 +533,26 @@ def linear_observer_integrate(
 # --------------------------------------------------------------------------------------------
 # References: trapezoidal moves (rows: start [s], distance, max speed, max acceleration).
 @jit
-def move_sample(
-    start: float, distance: float, max_speed: float, max_acceleration: float, time: float
+def move_shape(
+    distance: float, max_speed: float, max_acceleration: float
 ) -> tuple[float, float, float]:
-    """(position, velocity, acceleration) of one rest-to-rest trapezoidal move, from its start."""
+    """(ramp time [s], cruise time [s], peak speed) of a rest-to-rest trapezoidal move."""
     d = abs(distance)
     a = max_acceleration
     ramp = max_speed / a
     if a * ramp * ramp >= d:  # never reaches cruise speed: triangular profile
         ramp = math.sqrt(d / a)
-        cruise = 0.0
-        peak = a * ramp
-    else:
-        cruise = (d - a * ramp * ramp) / max_speed
-        peak = max_speed
+        return ramp, 0.0, a * ramp
+    return ramp, (d - a * ramp * ramp) / max_speed, max_speed
+
+
+@jit
+def move_sample(
+    start: float, distance: float, max_speed: float, max_acceleration: float, time: float
+) -> tuple[float, float, float]:
+    """(position, velocity, acceleration) of one rest-to-rest trapezoidal move, from its start."""
+    ramp, cruise, peak = move_shape(distance, max_speed, max_acceleration)
+    a = max_acceleration
     sign = 1.0 if distance >= 0 else -1.0
     t = time - start
     if t <= 0:

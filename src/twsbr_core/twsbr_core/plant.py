@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,8 +40,12 @@ class SlopeProfile:
 
     initial: float = 0.0
     changes: tuple[SlopeChange, ...] = ()
+    _table: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        rows = [(c.time, c.value, c.duration) for c in self.changes]
+        # Built once: alpha(t) is evaluated at every plant (or MuJoCo) step.
+        object.__setattr__(self, "_table", np.array(rows, dtype=float).reshape(-1, 3))
         times = [c.time for c in self.changes]
         if times != sorted(times):
             raise ValueError("slope changes must be sorted by time")
@@ -52,9 +56,11 @@ class SlopeProfile:
                 )
 
     def changes_array(self) -> np.ndarray:
-        """The changes as rows (time [s], value [rad], duration [s]), shape (n, 3)."""
-        rows = [(c.time, c.value, c.duration) for c in self.changes]
-        return np.array(rows, dtype=float).reshape(-1, 3)
+        """The changes as rows (time [s], value [rad], duration [s]), shape (n, 3).
+
+        The profile's own table (do not modify it).
+        """
+        return self._table
 
     def __call__(self, time: float) -> float:
         return kernels.slope_at(float(self.initial), self.changes_array(), float(time))
@@ -93,11 +99,15 @@ class Disturbance:
 
     def __init__(self, terms: Sequence[Sinusoid] = ()) -> None:
         self.terms = tuple(terms)
+        rows = [(s.channel, s.amplitude, s.frequency, s.phase) for s in self.terms]
+        self._table = np.array(rows, dtype=float).reshape(-1, 4)
 
     def as_array(self) -> np.ndarray:
-        """Rows (channel, amplitude, frequency [rad/s], phase [rad]), shape (n, 4)."""
-        rows = [(s.channel, s.amplitude, s.frequency, s.phase) for s in self.terms]
-        return np.array(rows, dtype=float).reshape(-1, 4)
+        """Rows (channel, amplitude, frequency [rad/s], phase [rad]), shape (n, 4).
+
+        The disturbance's own table (do not modify it).
+        """
+        return self._table
 
     def __call__(self, time: float) -> tuple[float, float, float]:
         return kernels.disturbance_at(self.as_array(), float(time))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,19 +46,11 @@ class TrapezoidalMove:
             raise ValueError("move 'max_speed' and 'max_acceleration' must be > 0")
 
     @property
-    def _shape(self) -> tuple[float, float, float]:
-        """(ramp time, cruise time, peak speed) of the profile."""
-        d = abs(self.distance)
-        a = self.max_acceleration
-        ramp = self.max_speed / a
-        if a * ramp * ramp >= d:  # never reaches cruise speed: triangular profile
-            ramp = math.sqrt(d / a)
-            return ramp, 0.0, a * ramp
-        return ramp, (d - a * ramp * ramp) / self.max_speed, self.max_speed
-
-    @property
     def duration(self) -> float:
-        ramp, cruise, _ = self._shape
+        """Length of the move [s]: two ramps and the cruise (:func:`kernels.move_shape`)."""
+        ramp, cruise, _ = kernels.move_shape(
+            float(self.distance), float(self.max_speed), float(self.max_acceleration)
+        )
         return 2 * ramp + cruise
 
     def sample(self, time: float) -> tuple[float, float, float]:
@@ -79,10 +71,18 @@ class Profile:
 
     initial: float = 0.0
     moves: tuple[TrapezoidalMove, ...] = ()
+    _table: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        table = np.array([m.as_row() for m in self.moves], dtype=float).reshape(-1, 4)
+        object.__setattr__(self, "_table", table)  # built once: sample() runs per sample
 
     def moves_array(self) -> np.ndarray:
-        """The moves as rows (start [s], distance, max speed, max acceleration), shape (n, 4)."""
-        return np.array([m.as_row() for m in self.moves], dtype=float).reshape(-1, 4)
+        """The moves as rows (start [s], distance, max speed, max acceleration), shape (n, 4).
+
+        The profile's own table (do not modify it).
+        """
+        return self._table
 
     def sample(self, time: float) -> tuple[float, float, float]:
         """(value, rate, acceleration) at ``time`` [s]."""
