@@ -6,6 +6,9 @@ the algorithms (twsbr_core, scipy, numba): a recorder must be up and handling si
 
 from __future__ import annotations
 
+from collections.abc import MutableMapping
+from pathlib import Path
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Lockstep data path: nothing dropped.
@@ -16,12 +19,26 @@ DATA_QOS = QoSProfile(
     depth=1000,
 )
 
-#: Simulated clock.
+#: Simulated clock: as deep as the data path. A sample a reader missed can only be resent
+#: while it is still in the writer's keep-last history; at depth 10 that is 25 ms of a
+#: lockstep run (400 steps/s), and a briefly descheduled recorder lost /clock samples.
 CLOCK_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
-    depth=10,
+    depth=1000,
+)
+
+#: Recorders (the launcher's monitor, twsbr-record): keep-last 20000, 20 s of a 1 kHz topic.
+#: A DDS reader acknowledges a sample when it enters this history, not when Python takes it,
+#: so a deep history lets a recorder starved of CPU fall behind a lockstep graph (which runs
+#: as fast as it can) without losing samples; memory is only used while it lags.
+RECORDING_DEPTH = 20000
+RECORDING_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=RECORDING_DEPTH,
 )
 
 #: One-shot status messages (recorder_ready): late joiners get the last one.
@@ -31,3 +48,17 @@ LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
 )
+
+
+#: Fast DDS XML profile of the twsbr processes: reliable writers heartbeat every 100 ms (see
+#: the file). Fast DDS 2.x reads it from ``FASTRTPS_DEFAULT_PROFILES_FILE`` (3.x:
+#: ``FASTDDS_DEFAULT_PROFILES_FILE``) when the process creates its first participant.
+FASTDDS_PROFILES_FILE = Path(__file__).with_name('fastdds_profiles.xml')
+FASTDDS_PROFILES_ENV = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def use_fastdds_profiles(environ: MutableMapping[str, str]) -> None:
+    """Point Fast DDS at :data:`FASTDDS_PROFILES_FILE` unless a profiles file is chosen."""
+    if not any(environ.get(name) for name in FASTDDS_PROFILES_ENV):
+        for name in FASTDDS_PROFILES_ENV:
+            environ[name] = str(FASTDDS_PROFILES_FILE)

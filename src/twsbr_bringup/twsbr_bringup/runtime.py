@@ -5,7 +5,11 @@ QoS of the graph (see the package README / report):
 * data path (measurements, estimates, reference, commands, ground truth, sliding
   variables): reliable, volatile, keep-last depth 1000 -- in lockstep nothing may be dropped,
   and a depth of 1000 (5 s at 200 Hz) rides out a slow recorder without blocking the publisher;
-* ``/clock``: reliable, keep-last depth 10.
+* ``/clock``: reliable, keep-last depth 1000 (as deep as the data path: a recorder that
+  falls behind must not lose ``/clock`` samples first).
+
+A node waits at exit until its reliable subscribers acknowledged what it published
+(:func:`wait_for_acknowledgements`), so the last samples reach a recorder.
 
 Simulated time without ``/clock`` callbacks: every sample of the graph carries its time in the
 header stamp, and the nodes only ever need the time of the sample they process. With
@@ -18,7 +22,9 @@ callback less per node (the simulator, which publishes ``/clock``, never subscri
 
 from __future__ import annotations
 
+import os
 import signal
+import time
 from collections.abc import Callable, Sequence
 
 import rclpy
@@ -27,6 +33,7 @@ from builtin_interfaces.msg import Time
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
@@ -40,7 +47,12 @@ from twsbr_core.timebase import NS_PER_S, split_ns
 
 from .executors import make_executor
 from .params import declare
-from .qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS  # noqa: F401 - re-exported for the nodes
+from .qos import (  # noqa: F401 - the QoS profiles are re-exported for the nodes
+    CLOCK_QOS,
+    DATA_QOS,
+    LATCHED_QOS,
+    use_fastdds_profiles,
+)
 
 #: The simulated-time topic (absolute).
 CLOCK_TOPIC = '/clock'
@@ -52,8 +64,32 @@ SPIN_SLICE_S = 0.2
 WAKE_PERIOD_S = 0.1
 
 
+#: Longest wait [s] at exit for the reliable subscribers to acknowledge every message a node
+#: published. A sample lost on the way (a reader's process descheduled, a shared-memory queue
+#: full) is repaired only after the writer's next heartbeat (Fast DDS default: 3 s; 100 ms
+#: with :data:`~twsbr_bringup.qos.FASTDDS_PROFILES_FILE`), and a writer destroyed before
+#: that takes the repair, and every later sample the reader holds back until the gap is
+#: filled, with it: a recorder then misses the tail of the run.
+ACK_WAIT_S = 4.0
+
+
 def _no_op() -> None:
     """Callback of the wake-up timer."""
+
+
+def wait_for_acknowledgements(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
+    """Wait until every reliable subscriber acknowledged what ``node`` published.
+
+    Returns the topics still unacknowledged after ``timeout_s`` in all (a subscriber that
+    died without leaving the graph never acknowledges).
+    """
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for pub in list(node.publishers):
+        left = max(0.0, deadline - time.monotonic())
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            late.append(pub.topic_name)
+    return late
 
 
 #: Exit status of a node whose parameters or scenario are invalid.
@@ -137,6 +173,7 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
     SIGINT / SIGTERM stop the spinning between callbacks (never inside one, so no publish
     hits a shut-down context) and give 0.
     """
+    use_fastdds_profiles(os.environ)  # before the first participant reads it
     rclpy.init(
         args=list(argv) if argv is not None else None,
         signal_handler_options=SignalHandlerOptions.NO,
@@ -169,6 +206,11 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
             executor.shutdown(timeout_sec=1.0)
     finally:
         if node is not None:
+            late = wait_for_acknowledgements(node)
+            if late:
+                node.get_logger().warning(
+                    f'not acknowledged by every subscriber within {ACK_WAIT_S:g} s: '
+                    f'{", ".join(late)} (a subscriber may miss the last messages)')
             node.destroy_node()
         rclpy.try_shutdown()
         for s, handler in previous.items():
