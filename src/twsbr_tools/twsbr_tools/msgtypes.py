@@ -10,7 +10,7 @@ Everything rosbag2 (Jazzy) stores about a topic besides its messages:
 * the message definition (``ros2msg`` text with its dependencies, as MCAP schemas carry it),
   from rosbags' Jazzy typestore, or built from the installed ``.msg`` files for types that
   store does not know;
-* the publishers' offered QoS profiles, converted to rosbags' :class:`~rosbags.interfaces.Qos`.
+* the publishers' offered QoS profiles, in Jazzy's metadata form (:func:`jazzy_qos`).
 """
 
 from __future__ import annotations
@@ -32,11 +32,10 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-#: Depth of the subscriptions of the recorder and of echo: 20 s of a 1 kHz topic. The DDS
-#: reader acknowledges a sample when it enters this history, not when Python takes it, so a
-#: deep history lets a recorder starved of CPU fall behind a lockstep graph (which runs as
-#: fast as it can) without losing samples; memory is only used while it lags.
-SUBSCRIPTION_DEPTH = 20000
+from twsbr_bringup.qos import RECORDING_DEPTH
+
+#: Depth of the subscriptions of the recorder and of echo (see the definition).
+SUBSCRIPTION_DEPTH = RECORDING_DEPTH
 
 
 class TypeNameError(ValueError):
@@ -209,37 +208,29 @@ def message_definition(type_name: str) -> tuple[str, str]:
 
 # --------------------------------------------------------------------------------------
 # QoS.
-def _qos_time(duration: Any) -> Any:
-    from rosbags.interfaces import QosTime
-
-    ns = int(duration.nanoseconds)
-    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+def _qos_time(duration: Any) -> dict[str, int]:
+    sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
+    return {'sec': sec, 'nsec': nsec}
 
 
-def to_rosbags_qos(profile: QoSProfile) -> Any:
-    """An rclpy :class:`QoSProfile` as a rosbags :class:`~rosbags.interfaces.Qos`.
+def jazzy_qos(profile: QoSProfile) -> dict[str, Any]:
+    """An rclpy :class:`QoSProfile` as Jazzy's rosbag2 stores it (metadata version 9).
 
-    The enums have the same numeric values in rclpy, rmw and rosbags.
+    Policies by their rmw names (``keep_last``, ``reliable``, ``transient_local``,
+    ``automatic``, ``unknown``, ...: the lower-case rclpy enum names), durations as
+    ``{sec, nsec}`` (infinite = ``{9223372036, 854775807}``), in rosbag2's key order.
     """
-    from rosbags.interfaces import (
-        Qos,
-        QosDurability,
-        QosHistory,
-        QosLiveliness,
-        QosReliability,
-    )
-
-    return Qos(
-        history=QosHistory(int(profile.history)),
-        depth=int(profile.depth),
-        reliability=QosReliability(int(profile.reliability)),
-        durability=QosDurability(int(profile.durability)),
-        deadline=_qos_time(profile.deadline),
-        lifespan=_qos_time(profile.lifespan),
-        liveliness=QosLiveliness(int(profile.liveliness)),
-        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
+    return {
+        'history': profile.history.name.lower(),
+        'depth': int(profile.depth),
+        'reliability': profile.reliability.name.lower(),
+        'durability': profile.durability.name.lower(),
+        'deadline': _qos_time(profile.deadline),
+        'lifespan': _qos_time(profile.lifespan),
+        'liveliness': profile.liveliness.name.lower(),
+        'liveliness_lease_duration': _qos_time(profile.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': bool(profile.avoid_ros_namespace_conventions),
+    }
 
 
 def subscription_qos(publisher_profiles: Sequence[QoSProfile]) -> QoSProfile:
