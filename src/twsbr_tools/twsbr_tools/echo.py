@@ -7,9 +7,13 @@
     twsbr-echo estimated_state --csv header.stamp.sec,header.stamp.nanosec,position[1]
     twsbr-echo reference --type trajectory_msgs/msg/JointTrajectory --timeout 5
 
-The message type comes from the graph (the topic's publishers) unless ``--type`` is given;
-until the topic is published, echo waits. The subscription is keep-last 1000 and reliable,
-or best effort / transient local when the publishers are (as ``ros2 topic echo`` adapts).
+The message type of a twsbr topic is the topic contract's (:mod:`twsbr_tools.contract`),
+of any other topic the type its publishers have, unless ``--type`` is given; until the topic
+is published, echo waits. A topic whose publishers have several types is refused without
+``--type``, except a twsbr topic: then only the contract's type is echoed, and a publisher of
+another type (an impostor, say ``std_msgs/msg/String`` on ``measured_positions``) is named on
+stderr and makes the exit status 3. The subscription is keep-last and reliable, or best effort
+/ transient local when the publishers are (as ``ros2 topic echo`` adapts).
 
 ``--csv FIELDS`` prints one line per message with the selected fields, comma-separated:
 field names joined by ``.``, each optionally indexed with ``[i]`` (``[-1]`` = last), e.g.
@@ -19,7 +23,8 @@ array expands to all its values; an index past the end prints an empty value.
 first message (``velocity[0],velocity[1],...``).
 
 Exit status: 0 after ``--once`` or Ctrl-C, 1 when ``--timeout`` passed without a message,
-2 on bad arguments (unknown type, bad field path, topic with several types).
+2 on bad arguments (unknown type, bad field path, topic with several types), 3 when the topic
+had publishers of a type other than the one echoed.
 """
 
 from __future__ import annotations
@@ -40,12 +45,17 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from . import fields, msgtypes
+from . import contract, fields, msgtypes
 
 PROG = 'twsbr-echo'
 EXIT_OK = 0
 EXIT_TIMEOUT = 1
 EXIT_USAGE = 2
+EXIT_TYPES = 3
+#: Seconds between checks of the publishers' types once subscribed.
+TYPE_CHECK_PERIOD_S = 1.0
+#: Echo runs at least this long [s] before its last check of the publishers' types.
+TYPE_SETTLE_S = 1.0
 
 
 class _Finish(Exception):  # noqa: N818 (an outcome, not an error)
@@ -101,6 +111,11 @@ class Echo(Node):
         self._waiting_since = time.monotonic()
         self._warned = False
         self._csv_header = selection is not None and csv_header
+        #: Types of publishers on the topic that are not echoed.
+        self.other_types: set[str] = set()
+        self._next_type_check = 0.0
+        if type_name is None:
+            type_name = contract.resolved(self.resolve_topic_name).get(self.topic)
         if type_name is not None:
             self._cls = msgtypes.import_message_class(type_name)
             self._try_subscribe()
@@ -116,25 +131,51 @@ class Echo(Node):
             self.done = _Finish(EXIT_OK)
 
     def poll(self) -> None:
-        """Called between spins until subscribed: look the topic up in the graph."""
-        if self._sub is None and self.done is None:
+        """Called between spins: subscribe once the type is known, then check the types."""
+        if self.done is not None:
+            return
+        if self._sub is None:
             self._try_subscribe()
+        elif time.monotonic() >= self._next_type_check:
+            self.check_types()
+
+    def check_types(self) -> None:
+        """Look for publishers of other types (once subscribed)."""
+        if self._sub is not None:
+            self._check_types(self.get_publishers_info_by_topic(self.topic))
+
+    def _check_types(self, infos: list[Any]) -> None:
+        """Name each publisher whose type is not the echoed one (once per type)."""
+        self._next_type_check = time.monotonic() + TYPE_CHECK_PERIOD_S
+        echoed = msgtypes.type_name_of(self._cls)
+        for info in infos:
+            if info.topic_type == echoed or info.topic_type in self.other_types:
+                continue
+            self.other_types.add(info.topic_type)
+            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            print(f'{PROG}: warning: {self.topic} has a publisher of {info.topic_type} '
+                  f'(node {node}) besides {echoed}: its messages are NOT echoed',
+                  file=sys.stderr, flush=True)
 
     def _try_subscribe(self) -> None:
-        types = dict(self.get_topic_names_and_types()).get(self.topic, [])
         infos = self.get_publishers_info_by_topic(self.topic)
         if self._cls is None:
+            types = sorted({i.topic_type for i in infos})
             if len(types) > 1:
-                raise _Finish(EXIT_USAGE, f'{self.topic} has several types {types}; use --type')
-            if not types or not infos:
+                raise _Finish(EXIT_USAGE, f'{self.topic} has publishers of several types '
+                              f'({", ".join(types)}); use --type')
+            if not types:
                 if not self._warned and time.monotonic() - self._waiting_since > 1.0:
                     self._warned = True
                     print(f'{PROG}: waiting for {self.topic} to be published...',
                           file=sys.stderr, flush=True)
                 return
             self._cls = msgtypes.import_message_class(types[0])
-        qos = msgtypes.subscription_qos([i.qos_profile for i in infos])
+        echoed = msgtypes.type_name_of(self._cls)
+        same = [i for i in infos if i.topic_type == echoed]
+        qos = msgtypes.subscription_qos([i.qos_profile for i in same])
         self._sub = self.create_subscription(self._cls, self.topic, self._on_message, qos)
+        self._check_types(infos)
 
     def _on_message(self, msg: Any) -> None:
         if self.done is not None:
@@ -192,11 +233,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 node.done = _Finish(
                     EXIT_TIMEOUT, f'no message on {node.topic} within {args.timeout:g} s'
                 )
+        # A last look at the publishers' types, once discovery had time to find them all
+        # (--once may be done before the graph is fully known).
+        while (time.monotonic() - start < TYPE_SETTLE_S and not interrupted
+               and context.ok()):
+            executor.spin_once(timeout_sec=0.05)
+        node.check_types()
         if node.done is not None:
             status = node.done.status
             if node.done.text:
                 print(f'{PROG}: {"error: " if status == EXIT_USAGE else ""}{node.done.text}',
                       file=sys.stderr)
+        if node.other_types and status == EXIT_OK:
+            print(f'{PROG}: error: {node.topic} had publishers of '
+                  f'{", ".join(sorted(node.other_types))}, not echoed', file=sys.stderr)
+            status = EXIT_TYPES
         executor.shutdown(timeout_sec=1.0)
     except _Finish as exc:
         print(f'{PROG}: error: {exc.text}', file=sys.stderr)

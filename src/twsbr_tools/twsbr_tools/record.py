@@ -5,28 +5,46 @@
     twsbr-record -o runs/bag1                         # the twsbr topics, MCAP
     twsbr-record -o runs/bag2 --storage sqlite3 --topics measured_positions /clock
     twsbr-record -o runs/bag3 --all                   # every topic, re-scanned each second
+    twsbr-record --reindex runs/bag1                  # complete a bag whose recorder was killed
 
-The bag is written with rosbags' :class:`rosbags.rosbag2.Writer`: metadata version 9 as Jazzy
-writes it, the type name, type description hash (RIHS01) and message definition of every
-topic, and the publishers' offered QoS profiles; ``ros2 bag info`` and MCAP viewers (Foxglove)
-read it. Subscriptions are raw (``raw=True``): the CDR bytes that arrive are written as they
-are, never deserialized. A topic enters the bag with its first message (so an absent optional
-topic such as ``/diagnostics`` leaves no empty entry).
+The bag is what Jazzy's rosbag2 writes (:mod:`twsbr_tools.bagwriter`): metadata version 9,
+``ros_distro`` from ``ROS_DISTRO`` (default ``jazzy``), per topic the type, the type
+description hash (RIHS01), the message definition and the publishers' offered QoS profiles
+(on MCAP channels too, with ``topic_type_hash``). Subscriptions are raw: the CDR bytes that
+arrive are written as they are. A topic enters the bag with its first message.
 
-SIGINT and SIGTERM stop the recording: messages already received are still written (for at
-most :data:`DRAIN_S`), then the bag is closed cleanly (chunk index, summary and
-``metadata.yaml`` written); rclpy's own signal handlers are disabled so nothing shuts the
-context down first. On exit the number of messages received and written per topic goes to
-stderr. DDS discovery follows the environment (``ROS_AUTOMATIC_DISCOVERY_RANGE``; the launcher
-and the tests set ``LOCALHOST``); ROS arguments (``--ros-args -r __ns:=/robot``) are accepted.
+**Types.** The twsbr topics always carry the type of the topic contract
+(:mod:`twsbr_tools.contract`), never the first type seen in the graph: a publisher of another
+type on one of them (an impostor) is not recorded, and said so, loudly. With ``--all`` a
+topic outside the contract with publishers of several types is not recorded at all.
+
+**Loss.** Nothing is lost silently. Per topic the recorder counts messages it never got:
+gaps in the publisher's DDS sequence numbers (single-publisher topics), samples DDS reports
+lost, and with ``--check-stamps`` (a lockstep graph: one message per sample stamp on every
+sample topic) the stamps one sample topic lacks that another has. The summary has a ``lost``
+column and the exit status is 1 when anything was lost.
+
+**Durability.** Data goes to the file at least every 0.5 s (an MCAP chunk and its index, a
+committed sqlite3 transaction), so a recorder killed with SIGKILL loses at most that; such a
+bag has no ``metadata.yaml`` until ``twsbr-record --reindex BAG`` (:mod:`twsbr_tools.reindex`)
+completes it. A recorder that cannot start leaves nothing on disk.
+
+SIGINT and SIGTERM stop the recording: messages that had arrived by then are still taken
+(until none of them came for :data:`DRAIN_IDLE_S`, at most :data:`DRAIN_MAX_S`: a recorder
+that fell behind its graph catches up), then the bag is closed (MCAP
+summary and footer, ``metadata.yaml``); rclpy's own signal handlers are disabled so nothing
+shuts the context down first. On exit the messages received, written and lost per topic go to
+stderr. DDS discovery follows the environment (``ROS_AUTOMATIC_DISCOVERY_RANGE``); ROS
+arguments (``--ros-args -r __ns:=/robot``) are accepted.
 
 With ``--ready-topic recorder_ready`` the recorder takes part in the simulator's lockstep
 start-up handshake (parameter ``wait_for_monitor``): the simulator repeats sample 0 until a
 recorder says, with a latched ``std_msgs/Empty``, that it received every topic of it, which
 proves that every publisher-to-recorder link is matched, so no sample is lost.
 
-Exit status: 0 when every received message was written, 1 when some were not (or the bag could
-not be closed), 2 on bad arguments (e.g. the output exists).
+Exit status: 0 when every message was recorded; 1 when messages were lost or not written (or
+the bag could not be closed); 2 on bad arguments or when the recorder cannot start (e.g. the
+output exists); 3 when publishers of a type other than the recorded one were left out.
 """
 
 from __future__ import annotations
@@ -34,6 +52,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import os
 import signal
 import sys
 import threading
@@ -45,6 +64,7 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -56,40 +76,30 @@ from std_msgs.msg import Empty
 from twsbr_bringup import topics
 from twsbr_bringup.qos import LATCHED_QOS
 
-from . import msgtypes
+from . import bagwriter, contract, msgtypes
+from .loss import SequenceGaps, StampAudit, cdr_stamp_ns
 
 PROG = 'twsbr-record'
 
 #: The twsbr graph's topics (relative names resolve in the recorder's namespace) and types.
-DEFAULT_TOPICS: tuple[tuple[str, str], ...] = (
-    (topics.MEASURED_POSITIONS, 'sensor_msgs/msg/JointState'),
-    (topics.GROUND_TRUTH_STATE, 'sensor_msgs/msg/JointState'),
-    (topics.GROUND_TRUTH_SLOPE, 'sensor_msgs/msg/JointState'),
-    (topics.ESTIMATED_STATE, 'sensor_msgs/msg/JointState'),
-    (topics.ESTIMATED_SLOPE, 'sensor_msgs/msg/JointState'),
-    (topics.REFERENCE, 'trajectory_msgs/msg/JointTrajectory'),
-    (topics.WHEEL_EFFORT_COMMANDS, 'std_msgs/msg/Float64MultiArray'),
-    (topics.CONTROL_EFFORT, 'sensor_msgs/msg/JointState'),
-    (topics.SLIDING_VARIABLES, 'sensor_msgs/msg/JointState'),
-    (topics.CLOCK, 'rosgraph_msgs/msg/Clock'),
-    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
-)
+DEFAULT_TOPICS: tuple[tuple[str, str], ...] = tuple(contract.TOPIC_TYPES.items())
 
 #: Topics of one lockstep sample: with --ready-topic, one message on each (of those
 #: recorded) means every link to the recorder is matched (as the launcher's monitor does).
-READY_TOPICS: tuple[str, ...] = (
-    topics.GROUND_TRUTH_STATE, topics.GROUND_TRUTH_SLOPE, topics.MEASURED_POSITIONS,
-    topics.ESTIMATED_STATE, topics.ESTIMATED_SLOPE, topics.REFERENCE, topics.CONTROL_EFFORT,
-    topics.SLIDING_VARIABLES,
-)
+READY_TOPICS: tuple[str, ...] = (*contract.STAMPED_SAMPLE_TOPICS, topics.WHEEL_EFFORT_COMMANDS)
 
 EXIT_OK = 0
 EXIT_LOST = 1
 EXIT_USAGE = 2
+EXIT_TYPES = 3
 
-STORAGES = ('mcap', 'sqlite3')
-#: After SIGINT / SIGTERM, keep taking messages that already arrived for at most this long [s].
-DRAIN_S = 0.5
+STORAGES = bagwriter.STORAGES
+#: Largest ROS domain ID the DDS port mapping allows (default port base 7400).
+MAX_DOMAIN_ID = 232
+#: After SIGINT / SIGTERM, keep taking messages until none came for this long [s] ...
+DRAIN_IDLE_S = 0.3
+#: ... or at most this long [s] (a recorder that lags its graph by seconds catches up).
+DRAIN_MAX_S = 20.0
 
 
 @dataclasses.dataclass
@@ -100,9 +110,21 @@ class TopicStats:
     received: int = 0
     written: int = 0
     error: str | None = None
-    connection: Any = None
+    handle: int | None = None
     type_hash: str = ''
     hash_source: str = ''
+    sequence: SequenceGaps = dataclasses.field(default_factory=SequenceGaps)
+    #: Samples the rmw reported lost (``message_lost`` events).
+    dds_lost: int = 0
+    #: Sample stamps other sample topics have and this one lacks (``--check-stamps``).
+    stamp_lost: int = 0
+    #: Types of publishers on the topic that were not recorded (impostors).
+    other_types: set[str] = dataclasses.field(default_factory=set)
+
+    @property
+    def lost(self) -> int:
+        """Messages published but not received (the largest of the independent counts)."""
+        return max(self.sequence.missing, self.dds_lost, self.stamp_lost)
 
 
 def default_bag_name(now: datetime.datetime | None = None) -> str:
@@ -114,28 +136,29 @@ def default_bag_name(now: datetime.datetime | None = None) -> str:
 class Recorder(Node):
     """Raw subscriptions on the requested topics, each message written to ``writer``.
 
-    Everything (subscriptions, graph scans, writes) happens in the executor's thread.
+    Everything (subscriptions, graph scans, writes) happens in the executor's thread; the
+    writer may be opened after the node is built (no callback runs before the first spin).
 
     Args:
         context: rclpy context.
-        writer: an opened :class:`rosbags.rosbag2.Writer`.
+        writer: a :class:`~twsbr_tools.bagwriter.BagWriter`, open before the first spin.
         requested: topic names to record; ``None`` records every topic in the graph.
-        known_types: type names of topics known up front (subscribed at once; the others
-            when they show up in the graph).
-        scan_period: seconds between graph scans for topics not yet subscribed.
+        scan_period: seconds between graph scans (new topics, publishers of other types).
         use_sim_time: stamp messages with the ROS clock (``/clock``), else wall time.
+        ready_topic: see the module docs.
+        check_stamps: audit the sample stamps (see the module docs).
     """
 
     def __init__(
         self,
         context: Context,
-        writer: Any,
+        writer: bagwriter.BagWriter,
         requested: Sequence[str] | None,
-        known_types: dict[str, str],
         *,
         scan_period: float = 1.0,
         use_sim_time: bool = False,
         ready_topic: str | None = None,
+        check_stamps: bool = False,
     ) -> None:
         super().__init__('twsbr_record', context=context, start_parameter_services=False)
         if use_sim_time:
@@ -143,29 +166,38 @@ class Recorder(Node):
         self._writer = writer
         self._wall = not use_sim_time
         self.stats: dict[str, TopicStats] = {}
-        self._subscriptions: list[Any] = []
+        #: Topics left out because their publishers have several types: topic -> types.
+        self.unrecorded: dict[str, list[str]] = {}
+        self._record_subs: list[Any] = []
         self._warned: set[str] = set()
+        #: Wall time [ns] of the stop request, and the messages that had arrived before it and
+        #: were taken since (see :func:`drain`).
+        self.stop_ns: int | None = None
+        self.taken_after_stop = 0
         self._record_all = requested is None
-        self._pending: dict[str, str | None] = {}
-        for name in requested or ():
-            resolved = self.resolve_topic_name(name)
-            self._pending[resolved] = known_types.get(name) or known_types.get(resolved)
-        for topic, type_name in list(self._pending.items()):
-            if type_name is not None:
-                self._subscribe(topic, type_name, [])
+        self._contract = contract.resolved(self.resolve_topic_name)
+        self._pending: set[str] = set()
+        wanted = self._contract if requested is None else {
+            self.resolve_topic_name(name): None for name in requested
+        }
+        sample_topics = {self.resolve_topic_name(t) for t in contract.STAMPED_SAMPLE_TOPICS}
+        self.audit = StampAudit(sample_topics & set(wanted)) if check_stamps else None
+        for topic in wanted:
+            if topic in self._contract:
+                self._subscribe(topic, self._contract[topic])
+            else:
+                self._pending.add(topic)
         # Ready handshake: one message on each lockstep sample topic -> std_msgs/Empty.
         self._ready_pub: Any = None
         self._ready_missing: set[str] = set()
         if ready_topic:
             self._ready_pub = self.create_publisher(Empty, ready_topic, LATCHED_QOS)
-            wanted = {self.resolve_topic_name(t) for t in READY_TOPICS}
-            self._ready_missing = wanted & (set(self._pending) if requested else wanted)
+            ready = {self.resolve_topic_name(t) for t in READY_TOPICS}
+            self._ready_missing = ready & set(self.stats)
             if not self._ready_missing:
                 self._ready_pub.publish(Empty())
-        self._scan_timer = None
-        if self._record_all or self._pending:
-            self._scan()
-            self._scan_timer = self.create_timer(scan_period, self._scan)
+        self._scan()
+        self._scan_timer = self.create_timer(scan_period, self._scan)
 
     # ----------------------------------------------------------------------------------
     def _now_ns(self) -> int:
@@ -176,52 +208,99 @@ class Recorder(Node):
             self._warned.add(key)
             self.get_logger().warning(text)
 
+    def _error_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().error(text)
+
     def _scan(self) -> None:
-        """Subscribe to topics that appeared in the graph (pending ones, or all)."""
-        for topic, types in self.get_topic_names_and_types():
+        """Subscribe to topics that appeared in the graph; find publishers of other types."""
+        for topic, _types in self.get_topic_names_and_types():
             if topic in self.stats:
+                self._check_publisher_types(topic)
                 continue
             if self._record_all:
                 if topic_or_service_is_hidden(topic):
                     continue
             elif topic not in self._pending:
                 continue
-            if len(types) != 1:
-                self._warn_once(topic, f'{topic} has several types {types}; not recorded')
-                continue
             infos = self.get_publishers_info_by_topic(topic)
             if not infos:  # subscribers only: wait until something publishes it
                 continue
-            self._subscribe(topic, types[0], [i.qos_profile for i in infos])
-        done = not self._record_all and all(t in self.stats for t in self._pending)
-        if done and self._scan_timer is not None:
-            self._scan_timer.cancel()
+            types = sorted({i.topic_type for i in infos})
+            if len(types) != 1:
+                if topic not in self.unrecorded:
+                    self.unrecorded[topic] = types
+                    self.get_logger().error(
+                        f'{topic} has publishers of several types ({", ".join(types)}) and is '
+                        'not in the twsbr topic contract: NOT RECORDED')
+                continue
+            self._subscribe(topic, types[0])
+            self._pending.discard(topic)
 
-    def _subscribe(self, topic: str, type_name: str, publisher_qos: list[Any]) -> None:
+    def _check_publisher_types(self, topic: str) -> None:
+        stats = self.stats[topic]
+        for info in self.get_publishers_info_by_topic(topic):
+            other = info.topic_type
+            if other == stats.type_name or other in stats.other_types:
+                continue
+            stats.other_types.add(other)
+            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            self.get_logger().error(
+                f'{topic}: a publisher of {other} (node {node}) besides the recorded type '
+                f'{stats.type_name}: its messages are NOT recorded')
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
         try:
             cls = msgtypes.import_message_class(type_name)
         except msgtypes.TypeNameError as exc:
             self._warn_once(topic, f'{topic}: {exc}; not recorded')
             return
         type_name = msgtypes.type_name_of(cls)
-        self.stats[topic] = TopicStats(type_name)
+        stats = self.stats[topic] = TopicStats(type_name)
+        infos = [i for i in self.get_publishers_info_by_topic(topic) if i.topic_type == type_name]
+
+        def on_lost(event: Any) -> None:
+            stats.dds_lost += int(event.total_count_change)
+
+        cell: list[Any] = []  # the subscription, for its publisher count
         sub = self.create_subscription(
-            cls, topic, self._callback(topic), msgtypes.subscription_qos(publisher_qos), raw=True
+            cls, topic, self._callback(topic, stats, cell),
+            msgtypes.subscription_qos([i.qos_profile for i in infos]),
+            raw=True, event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost),
         )
-        self._subscriptions.append(sub)
+        cell.append(sub)
+        self._record_subs.append(sub)
         self.get_logger().debug(f'subscribed to {topic} [{type_name}]')
 
-    def _callback(self, topic: str) -> Callable[[bytes], None]:
-        stats = self.stats[topic]
+    def _callback(self, topic: str, stats: TopicStats,
+                  cell: list[Any]) -> Callable[[bytes, Any], None]:
+        """The raw callback of ``topic``; it takes (CDR bytes, message info)."""
         writer = self._writer
+        sequence = stats.sequence
+        audit = self.audit if self.audit is not None and topic in self.audit.stamps else None
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
             stamp = self._now_ns()
             stats.received += 1
+            if self.stop_ns is not None and (info.get('received_timestamp') or 0) <= self.stop_ns:
+                self.taken_after_stop += 1  # arrived before the stop: drain() waits for these
+            seq = info.get('publication_sequence_number')
+            if sequence.enabled and cell[0].get_publisher_count() > 1:
+                sequence.enabled = False  # several writers: their numbers interleave
+            if sequence.observe(seq):
+                self.get_logger().warning(
+                    f'{topic}: {sequence.missing} messages lost so far (publisher sequence '
+                    f'jumped to {seq})', throttle_duration_sec=1.0)
+            if audit is not None:
+                ns = cdr_stamp_ns(data)
+                if ns is not None:
+                    audit.add(topic, ns)
             try:
-                if stats.connection is None:
-                    stats.connection = self._add_connection(topic, stats)
-                writer.write(stats.connection, stamp, data)
+                if stats.handle is None:
+                    stats.handle = self._add_topic(topic, stats)
+                writer.write(stats.handle, stamp, data, info.get('source_timestamp') or 0,
+                             seq or 0)
             except Exception as exc:
                 if stats.error is None:
                     stats.error = f'{type(exc).__name__}: {exc}'
@@ -241,9 +320,10 @@ class Recorder(Node):
                 f'every sample topic seen; published {self._ready_pub.topic_name}'
             )
 
-    def _add_connection(self, topic: str, stats: TopicStats) -> Any:
+    def _add_topic(self, topic: str, stats: TopicStats) -> int:
         """Add ``topic`` to the bag: type, RIHS01 hash, definition, offered QoS."""
-        infos = self.get_publishers_info_by_topic(topic)
+        infos = [i for i in self.get_publishers_info_by_topic(topic)
+                 if i.topic_type == stats.type_name]
         msgdef, computed = msgtypes.message_definition(stats.type_name)
         advertised = msgtypes.publisher_type_hash(infos)
         installed = msgtypes.installed_type_hash(stats.type_name)
@@ -260,23 +340,29 @@ class Recorder(Node):
                 f'{topic}: publishers advertise {stats.type_hash} for {stats.type_name}, '
                 f'the local definition hashes to {local}',
             )
-        qos = [msgtypes.to_rosbags_qos(i.qos_profile) for i in infos]
-        return self._writer.add_connection(
-            topic,
-            stats.type_name,
-            msgdef=msgdef,
-            rihs01=stats.type_hash,
-            serialization_format='cdr',
-            offered_qos_profiles=qos,
-        )
+        return self._writer.add_topic(bagwriter.TopicMetadata(
+            name=topic,
+            type=stats.type_name,
+            type_description_hash=stats.type_hash,
+            offered_qos_profiles=[msgtypes.jazzy_qos(i.qos_profile) for i in infos],
+            message_definition=msgdef,
+        ))
+
+    def received(self) -> int:
+        return sum(s.received for s in self.stats.values())
+
+    def finish_audit(self) -> None:
+        """Turn the stamp audit into per-topic ``stamp_lost`` counts."""
+        if self.audit is not None:
+            for topic, n in self.audit.missing().items():
+                self.stats[topic].stamp_lost = n
 
     def stop(self) -> None:
         """Destroy the subscriptions: no callback runs after this returns."""
-        if self._scan_timer is not None:
-            self._scan_timer.cancel()
-        for sub in self._subscriptions:
+        self._scan_timer.cancel()
+        for sub in self._record_subs:
             self.destroy_subscription(sub)
-        self._subscriptions.clear()
+        self._record_subs.clear()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -285,13 +371,19 @@ def build_parser() -> argparse.ArgumentParser:
         description='Record ROS 2 topics into a rosbag2 bag (MCAP or sqlite3), like '
         '`ros2 bag record`. Default: the twsbr topics ('
         + ', '.join(t for t, _ in DEFAULT_TOPICS) + ').',
-        epilog='Stop with Ctrl-C (SIGINT) or SIGTERM: the bag is closed cleanly.',
+        epilog='Stop with Ctrl-C (SIGINT) or SIGTERM: the bag is closed cleanly. Exit status: '
+        '0 all recorded, 1 messages lost, 2 bad arguments / cannot start, 3 publishers of '
+        'another type left out.',
     )
     which = parser.add_mutually_exclusive_group()
     which.add_argument('--topics', nargs='+', metavar='TOPIC',
-                       help='record these topics instead (types taken from the graph)')
+                       help='record these topics instead (twsbr topics with the contract\'s '
+                       'type, others with the type their publishers have)')
     which.add_argument('-a', '--all', action='store_true',
                        help='record every (non-hidden) topic, re-scanning the graph')
+    which.add_argument('--reindex', type=Path, metavar='BAG',
+                       help='do not record: rebuild metadata.yaml and a readable storage file '
+                       'of a bag whose recorder was killed (like `ros2 bag reindex`)')
     parser.add_argument('-o', '--output', type=Path,
                         help='bag directory to create (default: ./rosbag2_<date>-<time>)')
     parser.add_argument('-s', '--storage', choices=STORAGES, default='mcap',
@@ -305,6 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'a message arrived on each of the sample topics ('
                         + ', '.join(READY_TOPICS) + '): the simulator\'s lockstep start-up '
                         'handshake (topic recorder_ready, parameter wait_for_monitor)')
+    parser.add_argument('--check-stamps', action='store_true',
+                        help='lockstep graph: every sample topic has one message per sample '
+                        'stamp; count the stamps a topic lacks that another has as lost')
     return parser
 
 
@@ -322,52 +417,123 @@ class _Stop:
 
 
 def format_summary(path: Path, storage: str, stats: dict[str, TopicStats], seconds: float) -> str:
-    """The exit summary: per topic, messages received and written."""
+    """The exit summary: per topic, messages received, written and lost."""
     total_rx = sum(s.received for s in stats.values())
     total_wr = sum(s.written for s in stats.values())
+    total_lost = sum(s.lost for s in stats.values())
     lines = [
         f'{PROG}: bag {path} ({storage}): {total_wr} of {total_rx} received messages written, '
-        f'{len([s for s in stats.values() if s.written])} topics, {seconds:.1f} s'
+        f'{total_lost} lost, {len([s for s in stats.values() if s.written])} topics, '
+        f'{seconds:.1f} s'
     ]
     if stats:
         width = max(len('topic'), *(len(t) for t in stats))
         twidth = max(len('type'), *(len(s.type_name) for s in stats.values()))
-        lines.append(f'  {"topic":<{width}}  {"type":<{twidth}}  {"received":>9}  {"written":>9}')
+        lines.append(f'  {"topic":<{width}}  {"type":<{twidth}}  {"received":>9}  '
+                     f'{"lost":>6}  {"written":>9}')
         for topic in sorted(stats):
             s = stats[topic]
             note = f'  ERROR {s.error}' if s.error else ''
+            if s.other_types:
+                note += f'  (not recorded: publishers of {", ".join(sorted(s.other_types))})'
             lines.append(
-                f'  {topic:<{width}}  {s.type_name:<{twidth}}  {s.received:>9}  {s.written:>9}'
-                + note
+                f'  {topic:<{width}}  {s.type_name:<{twidth}}  {s.received:>9}  {s.lost:>6}  '
+                f'{s.written:>9}' + note
             )
     return '\n'.join(lines)
 
 
-def drain(executor: Any, node: Recorder, max_seconds: float = DRAIN_S) -> None:
-    """Take what has already arrived (at most ``max_seconds``) before the bag is closed."""
-    deadline = time.monotonic() + max_seconds
-    while time.monotonic() < deadline:
-        before = sum(s.received for s in node.stats.values())
-        executor.spin_once(timeout_sec=0.02)
-        if sum(s.received for s in node.stats.values()) == before:
-            return
+def loss_lines(stats: dict[str, TopicStats], unrecorded: dict[str, list[str]]) -> list[str]:
+    """One line per topic with lost messages or publishers left out (for stderr)."""
+    out = []
+    for topic in sorted(stats):
+        s = stats[topic]
+        if s.lost:
+            how = [f'{n} {what}' for n, what in (
+                (s.sequence.missing, 'publisher sequence numbers skipped'),
+                (s.stamp_lost, 'sample stamps other sample topics have'),
+                (s.dds_lost, 'reported lost by DDS')) if n]
+            out.append(f'{PROG}: LOST {s.lost} messages on {topic} ({"; ".join(how)})')
+        if s.received != s.written:
+            out.append(f'{PROG}: NOT WRITTEN {s.received - s.written} of {s.received} '
+                       f'messages on {topic}')
+        if s.other_types:
+            out.append(f'{PROG}: {topic}: publishers of {", ".join(sorted(s.other_types))} '
+                       f'were NOT recorded (only {s.type_name})')
+    for topic, types in sorted(unrecorded.items()):
+        out.append(f'{PROG}: {topic}: NOT RECORDED, publishers of several types '
+                   f'({", ".join(types)})')
+    return out
+
+
+def drain(executor: Any, node: Recorder, writer: bagwriter.BagWriter,
+          idle_s: float = DRAIN_IDLE_S, max_s: float = DRAIN_MAX_S) -> bool:
+    """Take what had arrived when the stop came, until none of it came for ``idle_s``.
+
+    Messages that arrive after the stop are written too while draining, but not waited for
+    (a graph that goes on publishing does not hold the recorder up). At most ``max_s``;
+    returns False if it was still taking older messages then.
+    """
+    node.stop_ns = time.time_ns()  # the rmw's receive stamps are wall time
+    start = time.monotonic()
+    last_change, before = start, node.taken_after_stop
+    while True:
+        executor.spin_once(timeout_sec=0.05)
+        writer.flush_if_due()
+        now, taken = time.monotonic(), node.taken_after_stop
+        if taken != before:
+            last_change, before = now, taken
+        elif now - last_change >= idle_s:
+            return True
+        if now - start > max_s:
+            return False
+
+
+def reindex_main(bag: Path) -> int:
+    from .reindex import ReindexError, reindex
+
+    try:
+        result = reindex(bag, reindexed_by=f'{PROG} --reindex')
+    except ReindexError as exc:
+        print(f'{PROG}: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    note = ''
+    if result.truncated:
+        note = ('; the file ended inside a record (cut off when the recorder was killed): '
+                'that last unflushed part is lost')
+    elif result.was_closed:
+        note = '; it had been closed cleanly'
+    print(f'{PROG}: reindexed {bag} ({result.storage}): {result.message_count} messages on '
+          f'{len(result.topics)} topics{note}', file=sys.stderr)
+    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-record``; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(remove_ros_args([PROG, *argv])[1:])
+    try:
+        own_args = remove_ros_args([PROG, *argv])[1:]
+    except Exception as exc:  # rclpy's RCLInvalidROSArgsError
+        print(f'{PROG}: error: bad ROS arguments: {" ".join(str(exc).split())}',
+              file=sys.stderr)
+        return EXIT_USAGE
+    args = build_parser().parse_args(own_args)
+    if args.reindex is not None:
+        return reindex_main(args.reindex)
     if args.scan_period <= 0:
         print(f'{PROG}: error: --scan-period must be > 0', file=sys.stderr)
+        return EXIT_USAGE
+    domain = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if domain and not (domain.isdigit() and int(domain) <= MAX_DOMAIN_ID):
+        # Fast DDS would end the process from inside the participant's creation.
+        print(f'{PROG}: error: ROS_DOMAIN_ID must be an integer 0..{MAX_DOMAIN_ID} (the DDS '
+              f'port mapping), got {domain!r}', file=sys.stderr)
         return EXIT_USAGE
     path: Path = args.output or Path(default_bag_name())
     if path.exists():
         print(f'{PROG}: error: output {path} exists already, not overwriting', file=sys.stderr)
         return EXIT_USAGE
 
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    known = dict(DEFAULT_TOPICS)
     requested: list[str] | None
     if args.all:
         requested = None
@@ -381,53 +547,68 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = Context()
-    writer: Any = None
+    writer = bagwriter.BagWriter(path, args.storage, custom_data={'recorder': PROG},
+                                 library=PROG)
     node: Recorder | None = None
     status = EXIT_OK
     start = time.monotonic()
     try:
-        rclpy.init(args=[PROG, *argv], context=context,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        storage = StoragePlugin.MCAP if args.storage == 'mcap' else StoragePlugin.SQLITE3
-        writer = Writer(path, version=9, storage_plugin=storage)
-        writer.set_custom_data('recorder', PROG)
-        writer.open()
-        node = Recorder(
-            context, writer, requested, known,
-            scan_period=args.scan_period, use_sim_time=args.use_sim_time,
-            ready_topic=args.ready_topic,
-        )
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+        # Everything that can fail at start-up happens before the bag exists on disk.
+        try:
+            rclpy.init(args=[PROG, *argv], context=context,
+                       signal_handler_options=SignalHandlerOptions.NO)
+            node = Recorder(
+                context, writer, requested, scan_period=args.scan_period,
+                use_sim_time=args.use_sim_time, ready_topic=args.ready_topic,
+                check_stamps=args.check_stamps,
+            )
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            writer.open()
+        except Exception as exc:
+            print(f'{PROG}: error: cannot start: {" ".join(f"{type(exc).__name__}: {exc}".split())}'
+                  f'; nothing recorded', file=sys.stderr)
+            return EXIT_USAGE
         print(f'{PROG}: recording into {path} ({args.storage}); Ctrl-C to stop',
               file=sys.stderr, flush=True)
-        while not stop.event.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.1)
-        drain(executor, node)
-        node.stop()
-        executor.remove_node(node)
-        executor.shutdown(timeout_sec=1.0)
-    except Exception as exc:
-        print(f'{PROG}: error: {type(exc).__name__}: {exc}', file=sys.stderr)
-        status = EXIT_USAGE if writer is None or writer.storage is None else EXIT_LOST
+        try:
+            while not stop.event.is_set() and context.ok():
+                executor.spin_once(timeout_sec=0.1)
+                writer.flush_if_due()
+            if not drain(executor, node, writer):
+                print(f'{PROG}: still receiving after {DRAIN_MAX_S:g} s of draining; closing',
+                      file=sys.stderr)
+            node.stop()
+            executor.remove_node(node)
+            executor.shutdown(timeout_sec=1.0)
+        except Exception as exc:
+            print(f'{PROG}: error: {type(exc).__name__}: {exc}', file=sys.stderr)
+            status = EXIT_LOST
+        node.finish_audit()
+        try:
+            writer.close()
+        except Exception as exc:
+            print(f'{PROG}: error: cannot close {path}: {exc}', file=sys.stderr)
+            writer.abort()
+            status = EXIT_LOST
     finally:
-        if writer is not None and writer.storage is not None:
-            try:
-                writer.close()
-            except Exception as exc:
-                print(f'{PROG}: error: cannot close {path}: {exc}', file=sys.stderr)
-                status = EXIT_LOST
-        stats = node.stats if node is not None else {}
+        if writer.is_open:
+            writer.abort()
         if node is not None:
             node.destroy_node()
         context.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
-    if writer is not None and (path / 'metadata.yaml').exists():
-        print(format_summary(path, args.storage, stats, time.monotonic() - start),
-              file=sys.stderr, flush=True)
-    if any(s.received != s.written for s in stats.values()):
+    stats = node.stats
+    print(format_summary(path, args.storage, stats, time.monotonic() - start),
+          file=sys.stderr, flush=True)
+    problems = loss_lines(stats, node.unrecorded)
+    for line in problems:
+        print(line, file=sys.stderr, flush=True)
+    if any(s.lost or s.received != s.written or s.error for s in stats.values()):
         status = status or EXIT_LOST
+    elif problems:
+        status = status or EXIT_TYPES
     return status
 
 

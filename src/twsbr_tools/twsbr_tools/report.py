@@ -89,6 +89,25 @@ def _is_bag_dir(path: Path) -> bool:
     return (path / 'metadata.yaml').is_file()
 
 
+def _mcap_has_footer(path: Path) -> bool:
+    """Whether the MCAP file ends with its magic (a killed recorder's file does not)."""
+    magic = b'\x89MCAP0\r\n'
+    try:
+        with path.open('rb') as f:
+            f.seek(0, 2)
+            if f.tell() < 2 * len(magic):
+                return False
+            f.seek(-len(magic), 2)
+            return f.read() == magic
+    except OSError:
+        return False
+
+
+def _not_closed(path: Path, bag: Path) -> str:
+    return (f'{path}: the recording was not closed (its recorder was killed?); '
+            f'run `twsbr-record --reindex {bag}` first')
+
+
 def load_input(path: Path, namespace: str = '') -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """``(series, info)`` of a bag (dir, .mcap, .db3) or a run directory / timeseries.csv.
 
@@ -102,13 +121,14 @@ def load_input(path: Path, namespace: str = '') -> tuple[dict[str, np.ndarray], 
     if path.is_file() and path.suffix == '.csv':
         return _load_run(path)
     if path.is_dir() and not _is_bag_dir(path):
-        files = sorted(p.name for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
-        hint = (f' (a recording that was not closed? its storage file {files[0]} can be '
-                'given directly)') if files else ''
+        if any(p.suffix in ('.mcap', '.db3') for p in path.iterdir()):
+            raise InputError(_not_closed(path, path))
         raise InputError(
             f'{path}: neither a rosbag2 bag (no metadata.yaml) nor a run directory '
-            f'(no timeseries.csv){hint}'
+            f'(no timeseries.csv)'
         )
+    if path.is_file() and path.suffix == '.mcap' and not _mcap_has_footer(path):
+        raise InputError(_not_closed(path, path.parent))
     try:
         contents = bagmod.read_bag(path, namespace)
     except bagmod.BagError as exc:
