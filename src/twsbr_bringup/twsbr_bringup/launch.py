@@ -14,10 +14,15 @@ topic of the graph and assembles one row per sample stamp in the columns of
 scenario or a fall) the other nodes are stopped (SIGINT, then SIGTERM / SIGKILL after
 timeouts) and ``DIR/timeseries.csv``, ``DIR/metrics.json`` and ``DIR/figures/*.png`` are
 written with the offline simulator's writers (:mod:`twsbr_core.io`, :mod:`twsbr_core.figures`).
-SIGINT / SIGTERM to the launcher are forwarded.
+SIGINT / SIGTERM to the launcher are forwarded. When the monitor lacks samples (rows without
+ground truth, or incomplete ones) the metrics are still written, with a warning that says how
+many. With ``--record`` a ``twsbr-record`` process writes ``DIR/bag``; afterwards the bag is
+compared with the monitor, topic by topic and stamp by stamp, and a bag that lacks samples
+the monitor has fails the run with one line naming the topics and counts.
 
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
-a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
+a node died or exited early, or the recorder lost messages, 2 on a bad configuration,
+130 / 143 when interrupted.
 """
 
 from __future__ import annotations
@@ -55,12 +60,13 @@ from twsbr_core.io import write_json_atomic, write_timeseries_csv
 from twsbr_core.metrics import compute_metrics
 from twsbr_core.params import ConfigError
 from twsbr_core.simulation import COLUMNS
-from twsbr_core.timebase import time_from_ns
+from twsbr_core.timebase import ns_from_time, period_ns, time_from_ns
 
 from . import topics
 from .executors import default_ros_env, make_executor
 from .params import scenario_from_parameters
-from .runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
+from .qos import RECORDING_QOS
+from .runtime import LATCHED_QOS, spin_until, stamp_ns
 
 #: Node processes: (name, module run with ``python -m``).
 NODES = (
@@ -82,16 +88,30 @@ _INDEX = {name: i for i, name in enumerate(COLUMNS)}
 # Bits of the topics that contribute to a row.
 _GT, _SLOPE, _MEAS, _EST, _EST_SLOPE, _REF, _EFFORT, _SLIDING = (1 << i for i in range(8))
 ALL_TOPICS = (1 << 8) - 1
+TOPIC_BITS = (
+    (topics.GROUND_TRUTH_STATE, _GT), (topics.GROUND_TRUTH_SLOPE, _SLOPE),
+    (topics.MEASURED_POSITIONS, _MEAS), (topics.ESTIMATED_STATE, _EST),
+    (topics.ESTIMATED_SLOPE, _EST_SLOPE), (topics.REFERENCE, _REF),
+    (topics.CONTROL_EFFORT, _EFFORT), (topics.SLIDING_VARIABLES, _SLIDING),
+)
 
 
 #: twsbr-record's handshake topic when the launcher records a bag; the monitor relays it.
 BAG_READY = 'recorder_ready/bag'
 
 
-def record_command(out: Path) -> list[str]:
-    """The ``twsbr-record`` process that writes ``out/bag`` (MCAP) during a launch."""
+#: Seconds the recorder gets to drain and close its bag after SIGINT (it may lag the graph).
+RECORDER_STOP_TIMEOUT_S = 30.0
+
+
+def record_command(out: Path, lockstep: bool = False) -> list[str]:
+    """The ``twsbr-record`` process that writes ``out/bag`` (MCAP) during a launch.
+
+    In lockstep it also audits the sample stamps (``--check-stamps``): every sample topic
+    has one message per sample, so a stamp one topic lacks is a lost message.
+    """
     return [sys.executable, '-m', 'twsbr_tools.record', '-o', str(out / 'bag'),
-            '--ready-topic', BAG_READY]
+            '--ready-topic', BAG_READY, *(['--check-stamps'] if lockstep else [])]
 
 
 class Monitor(Node):
@@ -122,7 +142,9 @@ class Monitor(Node):
             (JointState, topics.SLIDING_VARIABLES, self._on_sliding),
         )
         for msg_type, topic, callback in subs:
-            self.create_subscription(msg_type, topic, callback, DATA_QOS)
+            # Deep: its Python thread may fall far behind a lockstep graph, and what overflows a
+            # keep-last reader history is lost without a trace.
+            self.create_subscription(msg_type, topic, callback, RECORDING_QOS)
         self._ready_sent = False
         self._ready_pub = self.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS)
 
@@ -197,6 +219,11 @@ class Monitor(Node):
         """Whether every recorded sample has all its topics (the last one included)."""
         masks = list(self.masks.values())
         return bool(masks) and all(m == ALL_TOPICS for m in masks)
+
+    def stamps(self) -> dict[str, set[int]]:
+        """Absolute topic name -> the sample stamps [ns] received on it."""
+        masks = list(self.masks.items())
+        return {'/' + topic: {ns for ns, m in masks if m & bit} for topic, bit in TOPIC_BITS}
 
     def series(self) -> dict[str, np.ndarray]:
         """Columns of the rows that have ground truth, in stamp order."""
@@ -289,9 +316,10 @@ def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
     return node_commands(args)
 
 
-def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
+def _stop_children(procs: dict[str, subprocess.Popen[bytes]],
+                   sigint_timeout: float = SIGINT_TIMEOUT_S) -> None:
     """SIGINT every live child; SIGTERM then SIGKILL the ones that do not exit in time."""
-    for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT_S), (signal.SIGTERM, SIGTERM_TIMEOUT_S),
+    for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, SIGTERM_TIMEOUT_S),
                          (signal.SIGKILL, 5.0)):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:
@@ -302,6 +330,42 @@ def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
         for p in alive:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 p.wait(max(0.0, deadline - time.monotonic()))
+
+
+def missing_samples(monitor: Monitor, period: int, end_ns: int | None) -> str | None:
+    """A warning when the monitor lacks samples of the grid 0, period, ... (None: complete).
+
+    The grid ends at the last stamp received, or at ``end_ns`` (the scenario's end, for a
+    run that completed) if that is later.
+    """
+    masks = dict(monitor.masks)
+    if not masks:
+        return None
+    last = max(max(masks), end_ns or 0)
+    expected = last // period + 1
+    rows = sum(1 for m in masks.values() if m & _GT)
+    incomplete = sum(1 for m in masks.values() if m & _GT and m != ALL_TOPICS)
+    if rows == expected and not incomplete:
+        return None
+    short = [f'{topic} {len(s)}' for topic, s in monitor.stamps().items() if len(s) < expected]
+    return (f'metrics from {rows} of {expected} samples ({expected - rows} without ground '
+            f'truth, {incomplete} more incomplete; received: {", ".join(short)})')
+
+
+def bag_disagreement(bag: Path, monitor: Monitor) -> str | None:
+    """One line naming the topics on which the bag lacks samples the monitor has (None: same)."""
+    from twsbr_tools.loss import bag_stamps, compare_stamps
+
+    expected = monitor.stamps()
+    try:
+        got = bag_stamps(bag, expected)
+    except Exception as exc:
+        return f'cannot read the bag {bag}: {" ".join(f"{type(exc).__name__}: {exc}".split())}'
+    short = compare_stamps(expected, got)
+    if not short:
+        return None
+    return (f'the bag {bag} lost messages the run\'s time series has: '
+            + ', '.join(str(s) for s in short))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -352,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.record:
             recorder['record'] = subprocess.Popen(
-                record_command(out), env=env, start_new_session=True
+                record_command(out, args.mode == 'lockstep'), env=env, start_new_session=True
             )
         for name, cmd in graph_commands(args).items():
             procs[name] = subprocess.Popen(cmd, env=env, start_new_session=True)
@@ -384,7 +448,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time.sleep(0.01)
     finally:
         _stop_children(procs)
-        _stop_children(recorder)  # last: it closes the bag after the nodes have stopped
+        # Last: it closes the bag after the nodes have stopped (each waits until its
+        # subscribers acknowledged what it published), with time to catch up.
+        _stop_children(recorder, RECORDER_STOP_TIMEOUT_S)
         stopped.set_result(None)
         spinner.join(timeout=5.0)
         context.try_shutdown()
@@ -402,7 +468,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if n == 0:
         print('twsbr-launch: no samples recorded', file=sys.stderr)
         return status or EXIT_NODE_FAILED
+    if args.record and (out / 'bag').is_dir():
+        problem = bag_disagreement(out / 'bag', monitor)
+        if problem:
+            print(f'twsbr-launch: error: {problem}', file=sys.stderr)
+            status = status or EXIT_NODE_FAILED
     metrics = compute_metrics(series, wall_seconds=wall)
+    # A completed run without a fall lasts the whole scenario (the simulator's last sample).
+    completed = status == 0 and not metrics['fell']
+    gaps = missing_samples(monitor, period_ns(scenario.control_rate),
+                           ns_from_time(scenario.duration) if completed else None)
+    if gaps:
+        print(f'twsbr-launch: warning: {gaps}', file=sys.stderr)
     metrics['scenario'] = scenario_block(scenario)
     metrics['mode'] = args.mode
     metrics['samples'] = n
