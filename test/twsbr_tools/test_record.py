@@ -298,11 +298,14 @@ def test_record_leaves_out_a_wrong_type_publisher(ros_env, graph_factory, tmp_pa
     types = {c.topic: c.msgtype for c in conns}
     if mode:
         # Outside the contract no type is right: both seen at once, the topic is left out;
-        # the impostor's seen first, it is recorded, and the second type is left out.
+        # one seen first (whichever discovery reports first), it is recorded, and the other
+        # is left out and named.
+        both = (JOINT_STATE, 'std_msgs/msg/String')
         odd = {'twsbr-record: /odd_topic: NOT RECORDED, publishers of several types '
-               '(sensor_msgs/msg/JointState, std_msgs/msg/String)': None,
-               'twsbr-record: /odd_topic: publishers of sensor_msgs/msg/JointState were NOT '
-               'recorded (only std_msgs/msg/String)': 'std_msgs/msg/String'}
+               f'({both[0]}, {both[1]})': None}
+        for first, second in (both, both[::-1]):
+            odd[f'twsbr-record: /odd_topic: publishers of {second} were NOT recorded '
+                f'(only {first})'] = first
         (said,) = [line for line in odd if line in err]
         assert types.get('/odd_topic') == odd[said]
     assert types['/measured_positions'] == JOINT_STATE
