@@ -89,7 +89,9 @@ def test_recorder_killed_mid_run_then_reindexed(ros_env: dict[str, str], tmp_pat
         first, last = min(found), max(found)
         assert len(found) == (last - first) // STEP_NS + 1, f'{topic}: a gap inside the bag'
         lost_s[topic] = t_kill - last / 1e9
-    print(f'\n[recorder SIGKILL] {reindex.stderr.strip()}; kill at t = {t_kill:.3f} s; lost '
+    print(f'\n[recorder SIGKILL] psi_final={result.psi_final_max:.3f} '
+          f'max_torque={result.max_applied_torque:.1f}; '
+          f'{reindex.stderr.strip()}; kill at t = {t_kill:.3f} s; lost '
           'at the kill: ' + ', '.join(f'{t} {s:.3f} s ({round(s * 200)} samples)'
                                       for t, s in lost_s.items()))
     assert max(lost_s.values()) <= 1.0, lost_s  # at most the last second
@@ -164,5 +166,7 @@ def test_wrong_type_publisher_on_measured_positions(ros_env: dict[str, str],
     assert code == 3, err[-3000:]
     assert 'impostor' not in stdout and all(d['name'] == ['x', 'psi', 'delta'] for d in docs)
     assert len(docs) > 100  # YAML printing lags 200 Hz; what it had not printed at SIGINT goes
-    print(f'\n[wrong type] impostor sent {sent[0]}; recorder: {summary}; echo printed '
+    print(f'\n[wrong type] psi_final={result.psi_final_max:.3f} '
+          f'max_torque={result.max_applied_torque:.1f}; impostor sent {sent[0]}; '
+          f'recorder: {summary}; echo printed '
           f'{len(docs)} JointState, exit {code}; observer rejected {rejected}')
