@@ -23,8 +23,8 @@ import time
 import numpy as np
 
 from twsbr_core import kernels
-from twsbr_core.batch import simulate_batch
 from twsbr_core.scenario import Scenario, load_scenario
+from twsbr_offline.batch import simulate_batch
 
 SCENARIO = "paper_scenario_1"
 DURATION_S = 60.0

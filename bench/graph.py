@@ -257,9 +257,9 @@ def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from twsbr_bringup import topics
-    from twsbr_bringup.executors import make_executor
-    from twsbr_bringup.runtime import DATA_QOS, spin_until
+    from twsbr_common import topics
+    from twsbr_common.executors import make_executor
+    from twsbr_common.runtime import DATA_QOS, spin_until
 
     meas: dict[int, int] = {}
     effort: dict[int, int] = {}
@@ -364,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--repeats', type=int, default=LOCKSTEP_REPEATS,
                         help='lockstep runs without monitor (default: %(default)s)')
     args = parser.parse_args(argv)
-    from twsbr_bringup.executors import default_ros_env
+    from twsbr_common.executors import default_ros_env
 
     domain, lock_fd = reserve_domain_id()
     log_dir = tempfile.mkdtemp(prefix='twsbr-bench-roslog-')

@@ -32,16 +32,16 @@ import scipy
 from scipy.integrate import solve_ivp
 
 from twsbr_core import kernels
-from twsbr_core.scenario import Scenario, load_scenario
-from twsbr_core.simulation import (
+from twsbr_core.loop import (
     FALL_PITCH,
     build_controller,
     build_observer,
     build_plant,
     build_reference,
-    simulate,
 )
+from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_core.timebase import period_ns, time_from_ns
+from twsbr_offline.simulation import simulate
 
 SCENARIO = "paper_scenario_1"
 DURATION_S = 60.0

@@ -9,12 +9,16 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import rclpy
+from rclpy.context import Context
 
 # DDS domain IDs handed out to tests. 1..100 keeps well clear of the default domain 0
 # and of the UDP port range limit (Fast DDS allows up to 232).
 DOMAIN_ID_MIN = 1
 DOMAIN_ID_MAX = 100
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'twsbr-ros-domain-locks'
+#: Where the twsbr_testing helper package lives (pytest puts it on sys.path: pyproject.toml).
+SUPPORT_DIR = Path(__file__).resolve().parent / 'support'
 _held: dict[int, int] = {}  # domain id -> fd of its lock file (held by this process)
 _session_log_dir: tempfile.TemporaryDirectory[str] | None = None
 
@@ -80,8 +84,21 @@ def ros_env(tmp_path: Path) -> Iterator[dict[str, str]]:
         ROS_DOMAIN_ID=str(domain_id),
         ROS_LOG_DIR=str(log_dir),
         PYTHONUNBUFFERED='1',
+        # Subprocesses import the shared helpers too (python -m twsbr_testing.fault_harness).
+        PYTHONPATH=os.pathsep.join(filter(None, (str(SUPPORT_DIR), env.get('PYTHONPATH')))),
     )
     try:
         yield env
     finally:
         release_domain_id(domain_id)
+
+
+@pytest.fixture
+def context(ros_env: dict[str, str]) -> Iterator[Context]:
+    """An rclpy context of its own in the test's own domain (``ros_env``), shut down after."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()

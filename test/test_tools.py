@@ -33,12 +33,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from twsbr_bringup import topics
-from twsbr_bringup.runtime import CLOCK_QOS, DATA_QOS
-from twsbr_core.io import read_timeseries_csv, write_timeseries_csv
-from twsbr_core.metrics import compute_metrics
-from twsbr_core.simulation import COLUMNS
+from twsbr_common import topics
+from twsbr_common.runtime import CLOCK_QOS, DATA_QOS
+from twsbr_core.loop import COLUMNS
 from twsbr_core.timebase import NS_PER_S, time_from_ns
+from twsbr_offline.io import read_timeseries_csv, write_timeseries_csv
+from twsbr_offline.metrics import compute_metrics
 from twsbr_tools import fields, msgtypes, report
 from twsbr_tools.bag import SERIES_TOPICS
 
@@ -543,9 +543,9 @@ def test_report_of_recorded_lockstep_run_matches_offline(ros_env, graph_factory,
     ``--ready-topic`` message); the report of the bag matches the offline metrics of the
     same scenario (as test_graph does for the launcher's own monitor)."""
     from twsbr_bringup import launch
-    from twsbr_core.metrics import result_metrics
     from twsbr_core.scenario import load_scenario
-    from twsbr_core.simulation import simulate
+    from twsbr_offline.metrics import result_metrics
+    from twsbr_offline.simulation import simulate
 
     bag = tmp_path / 'bag'
     rec = start_recorder(ros_env, '-o', str(bag), '--ready-topic', topics.RECORDER_READY)

@@ -30,11 +30,14 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
     ],
-    install_requires=['twsbr_core'],
+    install_requires=[
+        'twsbr_core', 'twsbr_common', 'twsbr_offline',
+        'twsbr_sim', 'twsbr_observer', 'twsbr_reference', 'twsbr_controller',
+    ],
     zip_safe=True,
     maintainer='twsbr maintainers',
     maintainer_email='twsbr@example.com',
-    description='Launcher and shared rclpy helpers for the twsbr nodes',
+    description='Launcher (twsbr-launch) and reset CLI (twsbr-reset) of the twsbr graph',
     license='Apache-2.0',
     python_requires='>=3.10',
     entry_points={

@@ -27,7 +27,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
-    install_requires=["numpy", "scipy", "pyyaml", "matplotlib"],
+    install_requires=["numpy", "scipy", "pyyaml"],
     # numba compiles twsbr_core.kernels (about 40x faster); without it they run as Python.
     extras_require={"fast": ["numba"]},
     python_requires=">=3.10",
@@ -35,16 +35,8 @@ setup(
     maintainer="twsbr maintainers",
     maintainer_email="twsbr@example.com",
     description=(
-        "ROS-free algorithms of twsbr: plant models, adaptive observer, sliding-mode laws, "
-        "references, scenarios and offline simulation"
+        "ROS-free algorithms of twsbr: plant models, adaptive observer, sliding-mode and LQR "
+        "laws, references, plant, scenarios, the closed loop"
     ),
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            "twsbr-simulate = twsbr_core.cli:main",
-            "twsbr-paper-check = twsbr_core.paper_check:main",
-            "twsbr-montecarlo = twsbr_core.montecarlo:main",
-            "twsbr-montecarlo-table = twsbr_core.montecarlo_table:main",
-        ],
-    },
 )

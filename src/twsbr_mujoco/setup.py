@@ -30,7 +30,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
     ],
-    install_requires=['twsbr_core', 'twsbr_bringup', 'mujoco'],
+    install_requires=['twsbr_core', 'twsbr_common', 'twsbr_offline', 'mujoco'],
     zip_safe=True,
     maintainer='twsbr maintainers',
     maintainer_email='twsbr@example.com',

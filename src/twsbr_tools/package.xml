@@ -10,7 +10,8 @@
   <buildtool_depend>ament_python</buildtool_depend>
 
   <exec_depend>twsbr_core</exec_depend>
-  <exec_depend>twsbr_bringup</exec_depend>
+  <exec_depend>twsbr_common</exec_depend>
+  <exec_depend>twsbr_offline</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -28,7 +28,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     # rosbags: rosbag2 reader/writer (pinned in the repository's requirements.txt).
-    install_requires=['twsbr_core', 'twsbr_bringup', 'rosbags', 'numpy', 'pyyaml'],
+    install_requires=['twsbr_core', 'twsbr_common', 'twsbr_offline', 'rosbags', 'numpy', 'pyyaml'],
     zip_safe=True,
     maintainer='twsbr maintainers',
     maintainer_email='twsbr@example.com',

@@ -1,1 +1,1 @@
-"""Launcher and shared rclpy helpers for the twsbr nodes."""
+"""Bringup of the twsbr graph: the launcher (twsbr-launch) and the reset CLI (twsbr-reset)."""

@@ -6,14 +6,15 @@
 
 starts ``twsbr_sim``, ``twsbr_observer``, ``twsbr_reference`` and ``twsbr_controller``
 (``python -m <package>.<module> --ros-args -p ...``, with ``use_sim_time`` in lockstep) in
-an environment from :func:`~twsbr_bringup.executors.default_ros_env` (LOCALHOST discovery
+an environment from :func:`~twsbr_common.executors.default_ros_env` (LOCALHOST discovery
 unless the user chose otherwise), and an in-process monitor node that subscribes to every
 topic of the graph and assembles one row per sample stamp in the columns of
-:data:`twsbr_core.simulation.COLUMNS`. The simulator waits for the monitor before step 0
+:data:`twsbr_core.loop.COLUMNS`. The simulator waits for the monitor before step 0
 (``wait_for_monitor``), so every sample is recorded. When the simulator exits (end of the
 scenario or a fall) the other nodes are stopped (SIGINT, then SIGTERM / SIGKILL after
 timeouts) and ``DIR/timeseries.csv``, ``DIR/metrics.json`` and ``DIR/figures/*.png`` are
-written with the offline simulator's writers (:mod:`twsbr_core.io`, :mod:`twsbr_core.figures`).
+written with the offline simulator's writers (:mod:`twsbr_offline.io`,
+:mod:`twsbr_offline.figures`).
 SIGINT / SIGTERM to the launcher are forwarded.
 
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
@@ -48,19 +49,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
-from twsbr_core.cli import scenario_block
+from twsbr_common import topics
+from twsbr_common.executors import default_ros_env, make_executor
+from twsbr_common.params import scenario_from_parameters
+from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
 from twsbr_core.control import LAWS
-from twsbr_core.figures import write_figures
-from twsbr_core.io import write_json_atomic, write_timeseries_csv
-from twsbr_core.metrics import compute_metrics
+from twsbr_core.loop import COLUMNS
 from twsbr_core.params import ConfigError
-from twsbr_core.simulation import COLUMNS
 from twsbr_core.timebase import time_from_ns
-
-from . import topics
-from .executors import default_ros_env, make_executor
-from .params import scenario_from_parameters
-from .runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
+from twsbr_offline.cli import scenario_block
+from twsbr_offline.figures import write_figures
+from twsbr_offline.io import write_json_atomic, write_timeseries_csv
+from twsbr_offline.metrics import compute_metrics
 
 #: Node processes: (name, module run with ``python -m``).
 NODES = (

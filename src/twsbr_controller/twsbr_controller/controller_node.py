@@ -48,16 +48,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from twsbr_bringup import topics
-from twsbr_bringup.health import (
+from twsbr_common import topics
+from twsbr_common.health import (
     ERROR,
     MAX_STAMP_JUMP_S,
     OK,
     NodeHealth,
     create_reset_service,
 )
-from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import (
+from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
     run_node,
@@ -66,6 +66,7 @@ from twsbr_bringup.runtime import (
     use_sim_time,
 )
 from twsbr_core.control import Command, zero_command
+from twsbr_core.loop import FALL_PITCH, build_controller
 from twsbr_core.reference import ReferenceSample
 from twsbr_core.safety import (
     ACCELERATION_LIMITS,
@@ -77,7 +78,6 @@ from twsbr_core.safety import (
     VectorCheck,
     clamp_torques,
 )
-from twsbr_core.simulation import FALL_PITCH, build_controller
 from twsbr_core.timebase import time_from_ns
 
 #: Period [s] of the steady-clock estimate watchdog (realtime); while a fault is latched

@@ -45,14 +45,18 @@ class LqrWeights:
 
 
 def lqr_gain(model: PlantModel, weights: LqrWeights = LqrWeights()) -> np.ndarray:
-    """K (2x6) of u = -K (x - x_ref), by python-control's ``lqr`` on the upright model."""
-    import control  # python-control; imported lazily (it is slow to import)
+    """K (2x6) of u = -K (x - x_ref): LQR on the upright model, K = R^-1 B^T X.
+
+    X solves the continuous algebraic Riccati equation A^T X + X A - X B R^-1 B^T X + Q = 0
+    (scipy; the same computation as python-control's ``lqr`` without slycot).
+    """
+    from scipy.linalg import solve_continuous_are
 
     a, b = linearize_at_upright(model)
     q = np.diag([1.0 / v**2 for v in weights.state])
     r = np.diag([1.0 / v**2 for v in weights.torque])
-    gain, _, _ = control.lqr(a, b, q, r)
-    return np.asarray(gain)
+    x = solve_continuous_are(a, b, q, r)
+    return np.linalg.solve(r, b.T @ x)
 
 
 class LqrController:
@@ -79,12 +83,15 @@ class LqrController:
 
 
 def luenberger_gain(model: PlantModel, poles: Sequence[float]) -> np.ndarray:
-    """L (6x3) placing the eigenvalues of A - L C at ``poles`` (python-control ``place``)."""
-    import control
+    """L (6x3) placing the eigenvalues of A - L C at ``poles`` (dual pole placement).
+
+    Tits and Yang's method (``scipy.signal.place_poles``, as python-control's ``place``).
+    """
+    from scipy.signal import place_poles  # slow to import: only when the baseline is built
 
     a, _ = linearize_at_upright(model)
     _, _, c = observer_matrices(3)
-    return np.asarray(control.place(a.T, c.T, list(poles))).T
+    return place_poles(a.T, c.T, np.asarray(poles, dtype=float), method="YT").gain_matrix.T
 
 
 class LinearObserver(SampledObserver):

@@ -3,7 +3,7 @@
 Every algorithm that runs per sample is a function here, on floats and float64 arrays, and
 everything else calls it: the classes the ROS nodes use (:class:`~twsbr_core.models.PlantModel`,
 :class:`~twsbr_core.observer.AdaptiveObserver`, ...) and the offline/batch loop of
-:mod:`twsbr_core.batch`, which runs the same functions for one robot or for thousands. So the
+:mod:`twsbr_offline.batch`, which runs the same functions for one robot or for thousands. So the
 graph, a single offline run and a Monte Carlo batch compute the same numbers.
 
 With numba installed the functions are compiled (nopython, IEEE semantics: no fastmath, so
@@ -12,7 +12,7 @@ results do not depend on inlining) and cached on disk; without it, or with
 
 Array layouts (constants below) are documented where each array is built: the model constants
 in :meth:`twsbr_core.models.PlantModel.constants`, the prolongation bounds in
-:meth:`twsbr_core.prolongation.ProlongationBounds.as_array`, the rest in :mod:`twsbr_core.batch`.
+:meth:`twsbr_core.prolongation.ProlongationBounds.as_array`, the rest in :mod:`twsbr_offline.batch`.
 """
 
 from __future__ import annotations

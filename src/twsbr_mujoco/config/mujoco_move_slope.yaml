@@ -1,4 +1,4 @@
-# MuJoCo acceptance scenario (test/test_mujoco.py): balance from a 0.2 rad lean, a 1 m
+# MuJoCo acceptance scenario (test/twsbr_mujoco/test_graph.py): balance from a 0.2 rad lean, a 1 m
 # trapezoidal move, then a 5 degree (0.0873 rad) uphill slope appearing at t = 10 s over 1 s.
 # The observer starts at the true initial state. No disturbance, no noise (the MuJoCo plant
 # has neither: its differences from the model are its own physics).

@@ -13,11 +13,11 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from twsbr_core.figures import comparison_figure
-from twsbr_core.io import read_timeseries_csv
-from twsbr_core.metrics import result_series
 from twsbr_core.scenario import load_scenario
-from twsbr_core.simulation import simulate
+from twsbr_offline.figures import comparison_figure
+from twsbr_offline.io import read_timeseries_csv
+from twsbr_offline.metrics import result_series
+from twsbr_offline.simulation import simulate
 
 from .graph import ACCEPTANCE_SCENARIO, config_file
 

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from twsbr_bringup.params import scenario_from_parameters
+from twsbr_common.params import scenario_from_parameters
 
 #: Node processes: (key, module run with ``python -m``).
 NODES = (

@@ -18,18 +18,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from twsbr_core.metrics import result_metrics
-from twsbr_core.scenario import Scenario, load_scenario
-from twsbr_core.simulation import (
+from twsbr_core.loop import (
     COLUMNS,
     FALL_PITCH,
-    SimulationResult,
     build_controller,
     build_observer,
     build_reference,
     sample_row,
 )
+from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_core.timebase import period_ns, time_from_ns
+from twsbr_offline.metrics import result_metrics
+from twsbr_offline.simulation import SimulationResult
 from twsbr_ros2_control.kinematics import Odometry, WheelGeometry
 
 from .model import MujocoConfig, MujocoRobot

@@ -52,12 +52,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Empty, Float64MultiArray
 
-from twsbr_bringup import topics
-from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import CLOCK_QOS, DATA_QOS, LATCHED_QOS, run_node, set_stamp
+from twsbr_common import topics
+from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.runtime import CLOCK_QOS, DATA_QOS, LATCHED_QOS, run_node, set_stamp
+from twsbr_core.loop import FALL_PITCH
 from twsbr_core.params import ConfigError
 from twsbr_core.plant import SlopeChange, SlopeProfile
-from twsbr_core.simulation import FALL_PITCH
 from twsbr_core.timebase import period_ns, time_from_ns
 
 from .model import MujocoConfig, MujocoRobot

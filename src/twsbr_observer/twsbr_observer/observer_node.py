@@ -35,10 +35,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from twsbr_bringup import topics
-from twsbr_bringup.health import MAX_STAMP_JUMP_S, OK, WARN, NodeHealth, create_reset_service
-from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import (
+from twsbr_common import topics
+from twsbr_common.health import MAX_STAMP_JUMP_S, OK, WARN, NodeHealth, create_reset_service
+from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
     run_node,
@@ -46,6 +46,7 @@ from twsbr_bringup.runtime import (
     stamp_ns,
     use_sim_time,
 )
+from twsbr_core.loop import build_observer
 from twsbr_core.observer import Estimate
 from twsbr_core.safety import (
     EFFORT_LIMIT,
@@ -56,7 +57,6 @@ from twsbr_core.safety import (
     RejectedInput,
     VectorCheck,
 )
-from twsbr_core.simulation import build_observer
 from twsbr_core.timebase import time_from_ns
 
 #: Period [s] of the steady-clock check of a measurement waiting for its command.

@@ -21,18 +21,18 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from twsbr_bringup import topics
-from twsbr_bringup.health import MAX_STAMP_JUMP_S, NodeHealth, create_reset_service
-from twsbr_bringup.params import declare, declare_scenario, scenario_from_parameters
-from twsbr_bringup.runtime import (
+from twsbr_common import topics
+from twsbr_common.health import MAX_STAMP_JUMP_S, NodeHealth, create_reset_service
+from twsbr_common.params import declare, declare_scenario, scenario_from_parameters
+from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
     run_node,
     set_stamp,
     stamp_ns,
 )
+from twsbr_core.loop import build_reference
 from twsbr_core.safety import SLOPE_LIMIT, RejectedInput, VectorCheck
-from twsbr_core.simulation import build_reference
 from twsbr_core.timebase import time_from_ns
 
 

@@ -50,10 +50,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
-from twsbr_bringup import topics
-from twsbr_bringup.health import OK, WARN, NodeHealth, TorqueClamp
-from twsbr_bringup.params import declare
-from twsbr_bringup.runtime import DATA_QOS, run_node, stamp_ns, use_sim_time
+from twsbr_common import topics
+from twsbr_common.health import OK, WARN, NodeHealth, TorqueClamp
+from twsbr_common.params import declare
+from twsbr_common.runtime import DATA_QOS, run_node, stamp_ns, use_sim_time
 from twsbr_core.params import ConfigError
 from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck
 

@@ -11,7 +11,7 @@ Modes (parameter ``mode``):
     node waits until the observer, reference and controller (and, with ``wait_for_monitor``,
     a recorder) are connected, then a short grace period; if no command arrives within
     ``command_timeout`` the current sample is published again (downstream is idempotent).
-    This is the per-sample order of :func:`twsbr_core.simulation.simulate`, so the graph
+    This is the per-sample order of :func:`twsbr_offline.simulation.simulate`, so the graph
     reproduces the offline run.
 
 ``realtime``
@@ -26,7 +26,7 @@ real time, with no valid command for ``hold_timeout`` wall seconds the held torq
 (a dead controller must not leave the last torque on). Status on ``/diagnostics``.
 
 The run ends at the scenario duration or when |psi| exceeds
-:data:`twsbr_core.simulation.FALL_PITCH` (a fall is logged; the exit status is 0 either way).
+:data:`twsbr_core.loop.FALL_PITCH` (a fall is logged; the exit status is 0 either way).
 """
 
 from __future__ import annotations
@@ -42,10 +42,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray
 
-from twsbr_bringup import topics
-from twsbr_bringup.health import ERROR, OK, WARN, NodeHealth, TorqueClamp
-from twsbr_bringup.params import declare, declare_scenario, positive_range, scenario_from_parameters
-from twsbr_bringup.runtime import (
+from twsbr_common import topics
+from twsbr_common.health import ERROR, OK, WARN, NodeHealth, TorqueClamp
+from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.runtime import (
     CLOCK_QOS,
     DATA_QOS,
     LATCHED_QOS,
@@ -54,8 +54,8 @@ from twsbr_bringup.runtime import (
     set_stamp,
     stamp_ns,
 )
+from twsbr_core.loop import FALL_PITCH, build_plant
 from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck, Watchdog
-from twsbr_core.simulation import FALL_PITCH, build_plant
 from twsbr_core.timebase import period_ns, time_from_ns
 
 MODES = ('lockstep', 'realtime')

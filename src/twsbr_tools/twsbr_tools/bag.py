@@ -8,7 +8,7 @@ whose last field is an empty ``float64[]`` when Fast CDR left out the final padd
 the rmw does.
 
 :class:`SeriesBuilder` turns the messages into rows of
-:data:`twsbr_core.simulation.COLUMNS` keyed by header stamp, exactly as the launcher's
+:data:`twsbr_core.loop.COLUMNS` keyed by header stamp, exactly as the launcher's
 monitor does (``twsbr_bringup.launch.Monitor``): one row per stamp of the ground-truth
 state -- or, in a bag from a real robot without ground truth, of the measurements (else of
 the estimates); other topics fill their columns in the row of the same stamp.
@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from twsbr_bringup import topics
-from twsbr_core.simulation import COLUMNS
+from twsbr_common import topics
+from twsbr_core.loop import COLUMNS
 from twsbr_core.timebase import NS_PER_S, time_from_ns
 
 from . import msgtypes

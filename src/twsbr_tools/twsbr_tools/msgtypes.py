@@ -248,7 +248,7 @@ def subscription_qos(publisher_profiles: Sequence[QoSProfile]) -> QoSProfile:
     Reliable unless a publisher is best effort (a reliable reader does not match a
     best-effort writer); transient local when every publisher is (to get latched
     messages), else volatile. No publishers known: reliable, volatile, which matches
-    the twsbr graph (:data:`twsbr_bringup.runtime.DATA_QOS`, ``CLOCK_QOS``).
+    the twsbr graph (:data:`twsbr_common.runtime.DATA_QOS`, ``CLOCK_QOS``).
     """
     reliability = ReliabilityPolicy.RELIABLE
     durability = DurabilityPolicy.VOLATILE

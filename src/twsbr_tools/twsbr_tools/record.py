@@ -53,8 +53,8 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Empty
 
-from twsbr_bringup import topics
-from twsbr_bringup.qos import LATCHED_QOS
+from twsbr_common import topics
+from twsbr_common.qos import LATCHED_QOS
 
 from . import msgtypes
 

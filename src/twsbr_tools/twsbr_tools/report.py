@@ -6,16 +6,16 @@
     twsbr-report runs/bag1/bag1.mcap --out report         # a bare .mcap / .db3 file
     twsbr-report runs/demo --out runs/demo-report         # a run dir (timeseries.csv)
 
-From a bag it assembles the time series of :data:`twsbr_core.simulation.COLUMNS` from the
+From a bag it assembles the time series of :data:`twsbr_core.loop.COLUMNS` from the
 twsbr topics by header stamp, as the launcher's monitor does (see :mod:`twsbr_tools.bag`);
 from a run directory it reads ``timeseries.csv`` (``twsbr-launch``, ``twsbr-simulate``). It
 writes, all or nothing (a failure leaves ``--out`` untouched):
 
-* ``DIR/metrics.json``: :func:`twsbr_core.metrics.compute_metrics` of the series (columns
+* ``DIR/metrics.json``: :func:`twsbr_offline.metrics.compute_metrics` of the series (columns
   without any data left out, so metrics that need them are ``null``), plus ``samples`` and
   ``source``;
 * ``DIR/timeseries.csv``: the series (all columns, NaN where there is no data);
-* ``DIR/figures/*.png``: :func:`twsbr_core.figures.write_figures`; panels whose data is
+* ``DIR/figures/*.png``: :func:`twsbr_offline.figures.write_figures`; panels whose data is
   missing (e.g. ground truth, absent in a real robot's bag) are skipped;
 * ``DIR/report.html``: run info (source, topics and message counts, duration), a metrics
   table, the figures embedded as base64 PNG, and each skipped panel with the reason.
@@ -39,14 +39,14 @@ from typing import Any
 
 import numpy as np
 
-from twsbr_core.io import (
+from twsbr_core.loop import COLUMNS
+from twsbr_offline.io import (
     atomic_output_dir,
     read_timeseries_csv,
     write_json_atomic,
     write_timeseries_csv,
 )
-from twsbr_core.metrics import TRANSIENT_S, compute_metrics
-from twsbr_core.simulation import COLUMNS
+from twsbr_offline.metrics import TRANSIENT_S, compute_metrics
 
 from . import bag as bagmod
 
@@ -309,7 +309,7 @@ def render_html(
         parts.append('</table>')
 
     parts.append(f'<h2>Metrics</h2><p class="note">Errors over t &gt; {TRANSIENT_S:g} s; '
-                 'computed by <code>twsbr_core.metrics.compute_metrics</code>, also in '
+                 'computed by <code>twsbr_offline.metrics.compute_metrics</code>, also in '
                  '<code>metrics.json</code>.</p>')
     parts.append('<table><tr><th>metric</th><th>value</th><th>note</th></tr>')
     for name, value in _flatten(metrics):
@@ -377,7 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with atomic_output_dir(args.out) as tmp:
             write_json_atomic(tmp / 'metrics.json', metrics)
             write_timeseries_csv(tmp / 'timeseries.csv', series)
-            from twsbr_core.figures import write_figures
+            from twsbr_offline.figures import write_figures
 
             figs = write_figures(bagmod.available_columns(series), tmp / 'figures')
             page = render_html(series, info, metrics, figs.written, figs.skipped, title)

@@ -1,0 +1,1 @@
+"""Shared rclpy plumbing of the twsbr nodes: parameters, QoS, executors, health, topics."""

@@ -1,0 +1,257 @@
+"""Fault-injection suite: the real-time graph (four node processes) under bad input.
+
+Each test runs paper scenario 1 in real time for a few seconds with one fault between the
+simulator and the observer (or on every input topic), then checks that no node crashed (each
+is alive at the end and exits 0 on SIGINT, no traceback), that the torque the plant was
+driven with never exceeded the limit, what the robot did (kept balancing, or stopped safely
+with the controller's fault latched), and that the nodes counted what they rejected. The
+README's fault table summarises these runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from twsbr_common import topics
+from twsbr_common.runtime import DATA_QOS
+from twsbr_testing.fault_harness import TORQUE_LIMIT, Fault, Probe, RunResult, run_graph
+
+pytestmark = pytest.mark.ros
+
+
+DURATION_S = 5.0
+
+
+#: Balancing: |psi| [rad] over the last second (fault-free it stays below 0.075 rad on this
+#: scenario; a burst of dropouts right before the end can add a few hundredths; a fall is
+#: |psi| > 1 rad).
+BALANCED_PSI = 0.25
+
+
+#: Faults start at this time [s] of the run; bursts recur every PERIOD for BURST seconds.
+FAULT_START_S = 1.0
+
+
+PERIOD_S = 1.0
+
+
+BURST_S = 0.05
+
+
+def in_burst(t: float) -> bool:
+    return t >= FAULT_START_S and (t % PERIOD_S) < BURST_S
+
+
+def copy_with(msg: JointState, position: list[float]) -> JointState:
+    return JointState(header=msg.header, name=list(msg.name), position=position)
+
+
+class RandomDropout(Fault):
+    def __init__(self, probability: float) -> None:
+        self.rng = random.Random(5)
+        self.probability = probability
+
+    def measurement(self, msg, t, send, probe):  # noqa: ANN001, ANN201
+        if t < FAULT_START_S or self.rng.random() >= self.probability:
+            send(msg)
+
+
+class BurstDropout(Fault):
+    def measurement(self, msg, t, send, probe):  # noqa: ANN001, ANN201
+        if not in_burst(t):
+            send(msg)
+
+
+class NanBurst(Fault):
+    def measurement(self, msg, t, send, probe):  # noqa: ANN001, ANN201
+        send(copy_with(msg, [math.nan, math.nan, math.nan]) if in_burst(t) else msg)
+
+
+class DuplicateAndReorder(Fault):
+    """Every message is sent twice; pairs of consecutive messages are swapped."""
+
+    def __init__(self) -> None:
+        self.held: JointState | None = None
+
+    def measurement(self, msg, t, send, probe):  # noqa: ANN001, ANN201
+        if t < FAULT_START_S:
+            send(msg)
+            return
+        if self.held is None:
+            self.held = msg
+            return
+        for m in (msg, msg, self.held, self.held):
+            send(m)
+        self.held = None
+
+
+class Delayed(Fault):
+    """Every message is delayed by a random 0-20 ms (so some also arrive out of order)."""
+
+    def __init__(self) -> None:
+        self.rng = random.Random(7)
+
+    def measurement(self, msg, t, send, probe):  # noqa: ANN001, ANN201
+        if t < FAULT_START_S:
+            send(msg)
+        else:
+            probe.send_later(msg, self.rng.uniform(0.0, 0.020))
+
+
+class WrongLength(Fault):
+    """With every measurement, one wrong-length message on each input topic of the graph
+    (after the real one: the stamp order stays intact, only the length is wrong)."""
+
+    def __init__(self) -> None:
+        self.pubs: dict[str, Any] | None = None
+
+    def measurement(self, msg, t, send, probe):  # noqa: ANN001, ANN201
+        if self.pubs is None:
+            self.pubs = {
+                topic: probe.create_publisher(msg_type, topic, DATA_QOS)
+                for topic, msg_type in (
+                    (topics.CONTROL_EFFORT, JointState),
+                    (topics.ESTIMATED_STATE, JointState),
+                    (topics.ESTIMATED_SLOPE, JointState),
+                    (topics.REFERENCE, JointTrajectory),
+                    (topics.WHEEL_EFFORT_COMMANDS, Float64MultiArray),
+                )
+            }
+        send(msg)
+        if t < FAULT_START_S:
+            return
+        send(copy_with(msg, [0.0, 0.0]))
+        h, names = msg.header, list(topics.COORDINATES)
+        pubs = self.pubs
+        pubs[topics.CONTROL_EFFORT].publish(
+            JointState(header=h, name=["psi", "delta", "l", "r"], effort=[0.0, 0.0])
+        )
+        pubs[topics.ESTIMATED_STATE].publish(
+            JointState(header=h, name=names, position=[0.0] * 3, velocity=[0.0] * 2)
+        )
+        pubs[topics.ESTIMATED_SLOPE].publish(JointState(header=h, name=["alpha"], position=[]))
+        pubs[topics.REFERENCE].publish(JointTrajectory(header=h, joint_names=names, points=[
+            JointTrajectoryPoint(positions=[0.0] * 3, velocities=[0.0] * 3, accelerations=[0.0])
+        ]))  # fmt: skip
+        pubs[topics.WHEEL_EFFORT_COMMANDS].publish(Float64MultiArray(data=[0.0, 0.0, 0.0]))
+
+
+def assert_no_crash_and_torque_limited(result: RunResult) -> None:
+    for name, text in result.stderr.items():
+        assert "Traceback" not in text, f"{name}:\n{text[-3000:]}"
+    assert result.returncodes == dict.fromkeys(result.returncodes, 0), result.returncodes
+    assert result.max_applied_torque <= TORQUE_LIMIT, result.max_applied_torque
+    assert result.max_commanded_torque <= TORQUE_LIMIT, result.max_commanded_torque
+
+
+def assert_balanced(result: RunResult) -> None:
+    controller = result.diagnostics["twsbr_controller"]
+    assert controller["fault"] == "none", controller
+    assert not result.fell, result.diagnostics["twsbr_sim"]
+    assert result.sample >= DURATION_S * 200 * 0.9
+    assert result.psi_final_max < BALANCED_PSI, result.psi_final_max
+
+
+def summary(name: str, result: RunResult) -> None:
+    """One line per run (``pytest -s``): the numbers the README table quotes."""
+    print(
+        f"\n[{name}] fell={result.fell} samples={result.sample} "
+        f"max_torque={result.max_applied_torque:.1f} psi_final={result.psi_final_max:.3f} "
+        f"fault={result.diagnostics['twsbr_controller']['fault']} "
+        f"observer={result.rejected('twsbr_observer')} "
+        f"degraded/dropouts={result.diagnostics['twsbr_observer'].get('dropouts')}/"
+        f"{result.diagnostics['twsbr_observer'].get('missing_samples')} "
+        f"controller={result.rejected('twsbr_controller')} sim={result.rejected('twsbr_sim')} "
+        f"extra={result.extra}"
+    )
+
+
+def run(name: str, ros_env: dict[str, str], tmp_path: Path, fault: Fault, **kw: Any) -> RunResult:
+    result = run_graph(ros_env, fault, duration=DURATION_S, log_dir=tmp_path, **kw)
+    summary(name, result)
+    assert_no_crash_and_torque_limited(result)
+    return result
+
+
+def test_random_measurement_dropouts_10_percent(ros_env, tmp_path):
+    result = run("dropout 10%", ros_env, tmp_path, RandomDropout(0.10))
+    assert_balanced(result)
+    observer = result.diagnostics["twsbr_observer"]
+    # ~10% of ~1000 samples, counted from the stamps of the samples that did arrive
+    assert 40 <= int(observer["missing_samples"]) <= 200, observer
+
+
+def test_measurement_dropout_bursts_of_50_ms(ros_env, tmp_path):
+    result = run("dropout bursts", ros_env, tmp_path, BurstDropout())
+    assert_balanced(result)
+    observer = result.diagnostics["twsbr_observer"]
+    assert int(observer["dropouts"]) >= 4 and int(observer["missing_samples"]) >= 40, observer
+
+
+def test_nan_bursts_are_rejected_and_the_robot_balances(ros_env, tmp_path):
+    result = run("NaN bursts", ros_env, tmp_path, NanBurst())
+    assert_balanced(result)
+    assert result.rejected("twsbr_observer")["measured_positions:non_finite"] >= 40
+
+
+def test_duplicated_and_reordered_measurements(ros_env, tmp_path):
+    result = run("duplicate+reorder", ros_env, tmp_path, DuplicateAndReorder())
+    assert_balanced(result)
+    # every second sample arrives after its successor: rejected as out of order (and its
+    # duplicate too), so half the samples are lost
+    assert result.rejected("twsbr_observer")["measured_positions:stamp_order"] >= 400
+
+
+def test_delayed_measurements(ros_env, tmp_path):
+    result = run("delayed 0-20 ms", ros_env, tmp_path, Delayed())
+    assert_balanced(result)
+
+
+def test_wrong_length_messages_on_every_input_topic(ros_env, tmp_path):
+    result = run("wrong length", ros_env, tmp_path, WrongLength())
+    assert_balanced(result)
+    for node, topic in (
+        ("twsbr_observer", "measured_positions"),
+        ("twsbr_observer", "control_effort"),
+        ("twsbr_controller", "estimated_state"),
+        ("twsbr_controller", "estimated_slope"),
+        ("twsbr_controller", "reference"),
+        ("twsbr_reference", "estimated_slope"),
+        ("twsbr_sim", "wheel_effort_commands"),
+    ):
+        assert result.rejected(node).get(f"{topic}:length", 0) >= 100, (node, topic)
+
+
+def test_garbage_flood_on_every_input_topic(ros_env, tmp_path):
+    """A process publishes malformed messages on all six input topics, 10 kHz target each."""
+
+    def flood(probe: Probe, procs: dict[str, subprocess.Popen[str]]) -> dict[str, Any]:
+        proc = subprocess.run(
+            [sys.executable, "-m", "twsbr_testing.fault_harness",
+             "--duration", "3", "--rate", "10000"],
+            env=ros_env, capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        rates = json.loads(proc.stdout.strip().splitlines()[-1])
+        return {"flood_hz_per_topic": round(min(rates.values()))}
+
+    result = run("garbage flood", ros_env, tmp_path, Fault(), during=flood)
+    # Stops safely: NaN / absurd estimates latch the controller's fault; or the flood starves
+    # the loop first, for estimate_timeout (stale) or until the robot topples (fallen). Zero
+    # torque at the end either way.
+    controller = result.diagnostics["twsbr_controller"]
+    assert controller["fault"] in ("invalid_estimate", "stale_estimate", "fallen"), controller
+    assert result.last_command == (0.0, 0.0), result.last_command
+    total = sum(sum(result.rejected(n).values()) for n in result.diagnostics)
+    assert total > 1000, total

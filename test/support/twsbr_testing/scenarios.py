@@ -1,0 +1,28 @@
+"""Scenarios shared by tests: one that exercises every input of the loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from twsbr_core.plant import Sinusoid, SlopeChange, SlopeProfile
+from twsbr_core.reference import Profile, TrapezoidalMove
+from twsbr_core.scenario import Scenario, load_scenario
+
+
+def scenario_with_everything(law: str, duration: float = 1.5) -> Scenario:
+    """Noise, disturbance on all channels, a slope ramp inside the run, x and yaw moves."""
+    base = load_scenario("paper_scenario_2").with_overrides(law=law, duration=duration)
+    return dataclasses.replace(
+        base,
+        initial_state=(0.0, 0.1, 0.0, 0.0, 0.0, 0.0),
+        noise_power=1e-8,
+        noise_seed=11,
+        slope=SlopeProfile(0.0, (SlopeChange(0.4, 0.05, 0.3), SlopeChange(1.0, -0.02))),
+        disturbance=(
+            Sinusoid(0, 0.1, 3.0),
+            Sinusoid(1, -0.2, 2.0, 0.5),
+            Sinusoid(2, 0.05, 1.0),
+        ),
+        x_reference=Profile(0.0, (TrapezoidalMove(0.2, 0.3, 0.5, 1.0),)),
+        delta_reference=Profile(0.1, (TrapezoidalMove(0.5, 0.2, 0.4, 2.0),)),
+    )

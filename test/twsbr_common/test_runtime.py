@@ -1,0 +1,78 @@
+"""In-process node tests: parameter validation and message handling of the four nodes.
+
+Executor selection (TWSBR_EXECUTOR) and the stamp-driven node clock (no /clock callbacks).
+"""
+
+from __future__ import annotations
+
+import pytest
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from twsbr_common.runtime import CLOCK_TOPIC
+from twsbr_controller.controller_node import ControllerNode
+from twsbr_controller.controller_node import main as controller_main
+from twsbr_observer.observer_node import ObserverNode
+from twsbr_observer.observer_node import main as observer_main
+from twsbr_reference.reference_node import ReferenceNode
+from twsbr_sim.sim_node import SimNode
+
+pytestmark = pytest.mark.ros
+
+
+def test_main_returns_nonzero_on_bad_parameters(ros_env: dict[str, str],
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv('ROS_DOMAIN_ID', ros_env['ROS_DOMAIN_ID'])
+    assert observer_main(['observer', '--ros-args', '-p', 'theta:=-2.0']) != 0
+    assert controller_main(['controller', '--ros-args', '-p', 'law:=bogus']) != 0
+
+
+def _clock_subscriptions(node) -> int:  # noqa: ANN001
+    return sum(1 for s in node.subscriptions if s.topic_name == CLOCK_TOPIC)
+
+
+@pytest.mark.parametrize('node_type', [ObserverNode, ReferenceNode, ControllerNode])
+def test_sim_time_nodes_take_the_clock_from_stamps(context: Context, node_type: type) -> None:
+    node = node_type(context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    try:
+        assert _clock_subscriptions(node) == 0
+        assert node.get_clock().ros_time_is_active
+        node._stamp_clock.set(7_250_000_000)
+        assert node.get_clock().now().nanoseconds == 7_250_000_000
+        node._stamp_clock.set(5_000_000_000)  # never backwards (a resend of an older sample)
+        assert node.get_clock().now().nanoseconds == 7_250_000_000
+    finally:
+        node.destroy_node()
+
+
+def test_clock_from_stamps_false_keeps_the_clock_subscription(context: Context) -> None:
+    node = ReferenceNode(context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('clock_from_stamps', value=False)])
+    try:
+        assert _clock_subscriptions(node) == 1
+        node._stamp_clock.set(10**9)  # no-op: /clock drives the clock
+        assert node.get_clock().now().nanoseconds == 0
+    finally:
+        node.destroy_node()
+
+
+def test_lockstep_sim_does_not_subscribe_to_its_own_clock(context: Context) -> None:
+    node = SimNode(context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    try:
+        assert _clock_subscriptions(node) == 0
+        node._sample()
+        assert node.get_clock().now().nanoseconds == 0
+        node.k = 3
+        node._sample()
+        assert node.get_clock().now().nanoseconds == 3 * node._step_ns
+    finally:
+        node.destroy_node()
+
+
+def test_wall_time_nodes_are_unchanged(context: Context) -> None:
+    node = ObserverNode(context=context)
+    try:
+        assert not node.get_clock().ros_time_is_active
+        assert not node._stamp_clock.active
+    finally:
+        node.destroy_node()
