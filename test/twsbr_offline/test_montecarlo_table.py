@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
-from twsbr_testing.paths import README
 from twsbr_offline import montecarlo_table
-
+from twsbr_testing.paths import README
 
 
 # --------------------------------------------------------------------------------------------

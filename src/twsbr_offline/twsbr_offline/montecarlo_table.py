@@ -7,9 +7,10 @@ set of :mod:`twsbr_offline.montecarlo`) once per law (coupled, paper, lqr), and,
 ``<!-- montecarlo:end -->``. With ``--out`` it also writes each law's ``runs.csv`` and
 ``summary.json`` to ``DIR/<law>/``.
 
-The whole set takes minutes, so no test re-runs it: ``test/twsbr_offline/test_montecarlo_table.py`` checks the
-block's structure and its stated configuration against these constants, and re-runs run 0
-of each law to check that the block's "run 0" line is what the seed gives today.
+The whole set takes minutes, so no test re-runs it:
+``test/twsbr_offline/test_montecarlo_table.py`` checks the block's structure and its stated
+configuration against these constants, and re-runs run 0 of each law to check that the
+block's "run 0" line is what the seed gives today.
 """
 
 from __future__ import annotations
