@@ -9,13 +9,11 @@
 
   <buildtool_depend>ament_python</buildtool_depend>
 
+  <!-- Optional accelerator of twsbr_core.kernels (Ubuntu 24.04: python3-numba 0.59). -->
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- Optional accelerator of twsbr_core.kernels (Ubuntu 24.04: python3-numba 0.59). -->
-  <exec_depend>python3-numba</exec_depend>
-
-  <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -10,12 +10,10 @@
   <buildtool_depend>ament_python</buildtool_depend>
 
   <exec_depend>twsbr_core</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <!-- Optional: progress bars on a terminal. -->
   <exec_depend>python3-tqdm</exec_depend>
-
-  <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -9,15 +9,11 @@
 
   <buildtool_depend>ament_python</buildtool_depend>
 
-  <exec_depend>twsbr_core</exec_depend>
   <exec_depend>twsbr_common</exec_depend>
+  <exec_depend>twsbr_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
-
-  <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

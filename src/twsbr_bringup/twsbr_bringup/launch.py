@@ -28,6 +28,7 @@ import contextlib
 import importlib.util
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -62,7 +63,7 @@ from twsbr_offline.figures import write_figures
 from twsbr_offline.io import write_json_atomic, write_timeseries_csv
 from twsbr_offline.metrics import compute_metrics
 
-#: Node processes: (name, module run with ``python -m``).
+#: Node processes: (name, module ``<package>.<executable>``; see :func:`node_executable`).
 NODES = (
     ('sim', 'twsbr_sim.sim_node'),
     ('observer', 'twsbr_observer.observer_node'),
@@ -86,6 +87,26 @@ ALL_TOPICS = (1 << 8) - 1
 
 #: twsbr-record's handshake topic when the launcher records a bag; the monitor relays it.
 BAG_READY = 'recorder_ready/bag'
+
+
+def node_executable(module: str) -> list[str]:
+    """How to start the node of ``module`` (``<package>.<executable>``, e.g. twsbr_sim.sim_node).
+
+    As ``ros2 run <package> <executable>`` finds it: the executable ``lib/<package>/<executable>``
+    under the package's prefix in the ament index (a colcon install, or a ROS install);
+    otherwise (a pip / venv install, whose console scripts live in ``bin/``) ``python -m module``
+    with this interpreter.
+    """
+    package, executable = module.split('.', 1)
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+        path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    except (ImportError, PackageNotFoundError):
+        path = None
+    if path is not None and path.is_file() and os.access(path, os.X_OK):
+        return [str(path)]
+    return [sys.executable, '-m', module]
 
 
 def record_command(out: Path) -> list[str]:
@@ -238,7 +259,7 @@ def node_commands(args: argparse.Namespace) -> dict[str, list[str]]:
         per_node['controller'] += _param('law', args.law)
         per_node['observer'] += _param('law', args.law)
     return {
-        name: [sys.executable, '-m', module, '--ros-args', *common, *per_node[name]]
+        name: [*node_executable(module), '--ros-args', *common, *per_node[name]]
         for name, module in NODES
     }
 
@@ -355,6 +376,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 record_command(out), env=env, start_new_session=True
             )
         for name, cmd in graph_commands(args).items():
+            program = cmd[: cmd.index('--ros-args')] if '--ros-args' in cmd else cmd
+            print(f'twsbr-launch: {name}: {" ".join(program)}', file=sys.stderr)
             procs[name] = subprocess.Popen(cmd, env=env, start_new_session=True)
         while True:
             if stop.signum is not None:
