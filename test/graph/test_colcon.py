@@ -78,9 +78,9 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_colcon_builds_every_package_with_its_ament_marker(workspace: Path) -> None:
     packages = sorted(p.name for p in (ROOT / 'src').iterdir() if (p / 'package.xml').is_file())
     for package in packages:
-        prefix = workspace / 'install' / package
-        assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / package).is_file()
-        assert (prefix / 'share' / package / 'package.xml').is_file()
+        share = workspace / 'install' / package / 'share'
+        assert (share / 'ament_index' / 'resource_index' / 'packages' / package).is_file()
+        assert (share / package / 'package.xml').is_file()
 
 
 def test_ros2_run_finds_the_nodes_and_the_graph_runs_from_the_install(
