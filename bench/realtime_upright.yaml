@@ -5,10 +5,10 @@ name: bench_realtime_upright
 description: >
   paper_scenario_1 from psi(0) = 0 with the observer initialized at the true state.
 duration: 60.0
+rate: 200.0                      # [Hz] sample rate of the loop
 initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 plant: {model: physical, step: 5.0e-4}
 control:
-  rate: 200.0
   model: physical
   law: coupled
   k: 16.0

@@ -68,3 +68,13 @@ def test_parameter_mismatch_changes_only_the_true_plant():
     mismatched = dataclasses.replace(base, mismatch={"M_p": 1.2})
     assert mismatched.true_robot.M_p == pytest.approx(1.2 * base.robot.M_p)
     assert mismatched.robot == base.robot
+
+
+def test_overrides_are_checked_like_the_file():
+    scenario = load_scenario("paper_scenario_1", {"rate": 100, "observer.theta": 12.0})
+    assert scenario.control_rate == 100.0 and scenario.observer.theta == 12.0
+    assert scenario.controller == load_scenario("paper_scenario_1").controller
+    with pytest.raises(ConfigError, match="'observer.theta' must be in"):
+        load_scenario("paper_scenario_1", {"observer.theta": -1.0})
+    with pytest.raises(ConfigError, match="'mode' is not a scenario key"):
+        load_scenario("paper_scenario_1", {"mode": "realtime"})

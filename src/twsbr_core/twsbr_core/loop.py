@@ -65,7 +65,7 @@ def build_reference(scenario: Scenario) -> ReferenceGenerator:
         scenario.x_reference,
         scenario.delta_reference,
         psi_mode=scenario.psi_reference,
-        alpha_limit=scenario.controller.bounds.alpha,
+        alpha_limit=scenario.alpha_limit,
     )
 
 

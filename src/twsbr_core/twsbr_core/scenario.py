@@ -1,44 +1,29 @@
-"""Scenarios as data: a YAML schema, its validation, and the builders of the loop's parts.
+"""Scenarios as data: a YAML file, validated against the tunables table, and its dataclass.
 
-Schema (every key optional unless marked; SI units; unknown keys are errors)::
+A scenario file sets tunables by their path (the table :data:`twsbr_core.tunables.TUNABLES`
+lists every key with its type, unit, range and default; the README's parameter tables are
+generated from it). For example::
 
     name: my_scenario                  # required
-    description: free text
     duration: 60.0                     # [s], required
-    initial_state: [0, 0.5, 0, 0, 0, 0]  # [x, psi, delta, x', psi', delta']
-    robot: {M_p: 20.82, ...}           # nominal parameters (Table 1 for missing fields)
-    plant:
-      model: physical                  # physical | paper: the "true" robot
-      step: 5.0e-4                     # RK4 step [s]
-      mismatch: {M_p: 1.2, J_p: 1.2}   # true = nominal * factor (the controller keeps nominal)
-    control:
-      rate: 200.0                      # observer + controller sample rate [Hz]
-      model: physical                  # internal model of observer, controller and psi_ref
-      law: coupled                     # coupled | paper
-      k: 16.0, epsilon: 0.1, beta: 10.0, lambda: 10.0
-      sliding_poles: [-6.0, -7.0, -8.0]  # [1/s], coupled law
-      torque_limit: 100.0              # per wheel [N m]
-      psi_reference: exact             # exact | paper (eq. 18)
-    observer:
-      theta: 10.0, p0: 1.0, output_gain: 1.0, max_substep: 1.0e-3
-      initial_estimate: [0.1, 0.24, 0.5, 0.5, 0.5, 0.0]
-      initial_alpha: 0.0
-      start_at_measurement: false      # true: positions of xh(0) = the first measurement
+    rate: 200.0                        # [Hz] sample rate of the loop
+    initial_state: [0, 0.5, 0, 0, 0, 0]
+    plant: {model: physical, step: 5.0e-4, mismatch: {M_p: 1.2}}
+    control: {law: coupled, k: 16.0, lambda: 10.0, torque_limit: 100.0, psi_reference: exact}
+    observer: {theta: 10.0, initial_estimate: [0.1, 0.24, 0.5, 0.5, 0.5, 0.0]}
     reference:
-      x:     {initial: 0.0, moves: [{start: 5, distance: 4, max_speed: 0.2, max_acceleration: 0.1}]}
-      delta: {initial: 0.0, moves: []}
-    slope:
-      initial: 0.0
-      changes: [{time: 20, value: 0.1, duration: 0}]   # duration 0 = step, > 0 = ramp
-    disturbance:                       # d_i(t) = amplitude sin(frequency t + phase), in x2'
-      - {channel: x, amplitude: -0.3, frequency: 9.42477796, phase: 0}
-    noise: {power: 1.0e-9, seed: 1}    # white noise on [x, psi, delta], Simulink "noise power"
+      x: {initial: 0.0, moves: [{start: 5, distance: 4, max_speed: 0.2, max_acceleration: 0.1}]}
+    slope: {initial: 0.0, changes: [{time: 20, value: 0.1, duration: 1}]}
+    disturbance: [{channel: x, amplitude: -0.3, frequency: 9.42477796, phase: 0}]
+    noise: {power: 1.0e-9, seed: 1}
+
+Unknown keys are errors that name the closest known key; every value is checked against its
+row (finite, within the documented range), and the error names the key.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -47,15 +32,13 @@ from typing import Any
 
 import yaml
 
-from .control import LAWS, ControllerConfig
-from .models import MODELS
+from .control import ControllerConfig
 from .observer import ObserverConfig
 from .params import TABLE_1, ConfigError, RobotParameters
-from .plant import Sinusoid, SlopeChange, SlopeProfile
+from .plant import Sinusoid, SlopeProfile
 from .prolongation import ProlongationBounds
-from .reference import PSI_REFERENCE_MODES, Profile, TrapezoidalMove
-
-CHANNELS = {"x": 0, "psi": 1, "delta": 2}
+from .reference import Profile
+from .tunables import MAX_SAMPLES, SCENARIO_ROWS, read_mapping, set_path, tunable
 
 
 @dataclass(frozen=True)
@@ -81,6 +64,18 @@ class Scenario:
     disturbance: tuple[Sinusoid, ...] = ()
     noise_power: float = 0.0
     noise_seed: int = 0
+    #: |alpha-hat| clamp of psi_ref [rad]; None: ``controller.bounds.alpha``.
+    alpha_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.alpha_limit is None:
+            object.__setattr__(self, "alpha_limit", self.controller.bounds.alpha)
+        samples = self.duration * self.control_rate
+        if samples > MAX_SAMPLES:
+            raise ConfigError(
+                f"'duration' x 'rate' must be at most {MAX_SAMPLES} samples, got "
+                f"{self.duration:g} s x {self.control_rate:g} Hz = {samples:.4g}"
+            )
 
     @property
     def true_robot(self) -> RobotParameters:
@@ -99,304 +94,89 @@ class Scenario:
         control_rate: float | None = None,
         duration: float | None = None,
     ) -> Scenario:
-        """Copy with the CLI-level overrides; ``plant`` sets the plant and internal model."""
+        """Copy with the CLI-level overrides; ``plant`` sets the plant and internal model.
+
+        Each value is checked by its tunable (``control.law``, ``plant.model``, ``rate``,
+        ``duration``).
+        """
         changes: dict[str, Any] = {}
         if law is not None:
-            if law not in LAWS:
-                raise ConfigError(f"law must be one of {LAWS}, got {law!r}")
+            law = tunable("control.law").parse(law)
             changes["controller"] = dataclasses.replace(self.controller, law=law)
         if plant is not None:
-            if plant not in MODELS:
-                raise ConfigError(f"plant must be one of {sorted(MODELS)}, got {plant!r}")
+            plant = tunable("plant.model").parse(plant, "plant")
             changes["plant_model"] = plant
             changes["control_model"] = plant
         if control_rate is not None:
-            changes["control_rate"] = _positive(control_rate, "control rate")
+            changes["control_rate"] = tunable("rate").parse(control_rate)
         if duration is not None:
-            changes["duration"] = _positive(duration, "duration")
+            changes["duration"] = tunable("duration").parse(duration)
         return dataclasses.replace(self, **changes)
 
 
 # --------------------------------------------------------------------------------------------
 # Loading and validation.
-def _positive(value: Any, where: str) -> float:
-    number = _number(value, where)
-    if number <= 0:
-        raise ConfigError(f"'{where}' must be > 0, got {value!r}")
-    return number
+def _owner_sections() -> dict[str, str]:
+    """Scenario attribute a row feeds (``controller``) -> its section of the file (``control``)."""
+    sections: dict[str, str] = {}
+    for name, row in SCENARIO_ROWS.items():
+        owner = row.field.rpartition(".")[0]
+        sections.setdefault(owner, name.rpartition(".")[0])
+    return sections
 
 
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"'{where}' must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"'{where}' must be finite, got {value!r}")
-    return float(value)
+_SECTIONS = _owner_sections()
 
 
-def _flag(value: Any, where: str) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(f"'{where}' must be true or false, got {value!r}")
-    return value
+def scenario_from_values(values: Mapping[str, Any]) -> Scenario:
+    """The :class:`Scenario` of parsed tunable values ``{name: value}`` (the others: defaults).
 
+    Each value goes to the dataclass field its row names (:attr:`Tunable.field`); what is
+    not given keeps the dataclass default.
 
-def _mapping(value: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, Mapping):
-        raise ConfigError(f"'{where}' must be a mapping")
-    unknown = sorted(set(value) - allowed)
-    if unknown:
-        raise ConfigError(f"'{where}': unknown key(s) {unknown}; allowed {sorted(allowed)}")
-    return value
+    Raises:
+        ConfigError: a check across fields failed (distinct poles, sorted slope changes,
+            duration x rate, ...), naming the section.
+    """
+    parts: dict[str, dict[str, Any]] = {}
+    for name, value in values.items():
+        owner, _, attr = SCENARIO_ROWS[name].field.rpartition(".")
+        parts.setdefault(owner, {})[attr] = value
 
-
-def _vector(value: Any, where: str, length: int) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) != length:
-        raise ConfigError(f"'{where}' must be a list of {length} numbers, got {value!r}")
-    return tuple(_number(v, f"{where}[{i}]") for i, v in enumerate(value))
-
-
-def _choice(value: Any, where: str, choices: Any) -> str:
-    if value not in choices:
-        raise ConfigError(f"'{where}' must be one of {sorted(choices)}, got {value!r}")
-    return str(value)
-
-
-def _profile(value: Any, where: str) -> Profile:
-    data = _mapping(value, where, {"initial", "moves"})
-    moves = data.get("moves", []) or []
-    if not isinstance(moves, list):
-        raise ConfigError(f"'{where}.moves' must be a list")
-    parsed = []
-    keys = {"start", "distance", "max_speed", "max_acceleration"}
-    for i, move in enumerate(moves):
-        w = f"{where}.moves[{i}]"
-        m = _mapping(move, w, keys)
-        missing = sorted(keys - set(m))
-        if missing:
-            raise ConfigError(f"'{w}': missing key(s) {missing}")
+    def make(cls: Any, owner: str, **extra: Any) -> Any:
         try:
-            parsed.append(TrapezoidalMove(**{k: _number(m[k], f"{w}.{k}") for k in sorted(keys)}))
-        except ValueError as exc:
-            raise ConfigError(f"'{w}': {exc}") from None
-    return Profile(_number(data.get("initial", 0.0), f"{where}.initial"), tuple(parsed))
+            return cls(**parts.get(owner, {}), **extra)
+        except (TypeError, ValueError) as exc:
+            section = _SECTIONS.get(owner) or "scenario"
+            raise ConfigError(f"'{section}': {exc}") from None
 
-
-def _slope(value: Any) -> SlopeProfile:
-    data = _mapping(value, "slope", {"initial", "changes"})
-    changes = data.get("changes", []) or []
-    if not isinstance(changes, list):
-        raise ConfigError("'slope.changes' must be a list")
-    parsed = []
-    for i, change in enumerate(changes):
-        w = f"slope.changes[{i}]"
-        c = _mapping(change, w, {"time", "value", "duration"})
-        for key in ("time", "value"):
-            if key not in c:
-                raise ConfigError(f"'{w}': missing key '{key}'")
-        try:
-            parsed.append(
-                SlopeChange(
-                    _number(c["time"], f"{w}.time"),
-                    _number(c["value"], f"{w}.value"),
-                    _number(c.get("duration", 0.0), f"{w}.duration"),
-                )
-            )
-        except ValueError as exc:
-            raise ConfigError(f"'{w}': {exc}") from None
-    try:
-        return SlopeProfile(_number(data.get("initial", 0.0), "slope.initial"), tuple(parsed))
-    except ValueError as exc:
-        raise ConfigError(f"'slope': {exc}") from None
-
-
-def _disturbance(value: Any) -> tuple[Sinusoid, ...]:
-    if value is None:
-        return ()
-    if not isinstance(value, list):
-        raise ConfigError("'disturbance' must be a list of sinusoids")
-    terms = []
-    for i, term in enumerate(value):
-        w = f"disturbance[{i}]"
-        t = _mapping(term, w, {"channel", "amplitude", "frequency", "phase"})
-        for key in ("channel", "amplitude", "frequency"):
-            if key not in t:
-                raise ConfigError(f"'{w}': missing key '{key}'")
-        channel = CHANNELS[_choice(t["channel"], f"{w}.channel", CHANNELS)]
-        terms.append(
-            Sinusoid(
-                channel,
-                _number(t["amplitude"], f"{w}.amplitude"),
-                _number(t["frequency"], f"{w}.frequency"),
-                _number(t.get("phase", 0.0), f"{w}.phase"),
-            )
-        )
-    return tuple(terms)
-
-
-def _robot(value: Any) -> RobotParameters:
-    names = {f.name for f in dataclasses.fields(RobotParameters)}
-    data = _mapping(value, "robot", names)
-    merged = {**TABLE_1.as_dict(), **data}
-    return RobotParameters.from_mapping(merged, where="robot")
+    bounds = make(ProlongationBounds, "bounds")
+    return make(
+        Scenario, "",
+        robot=make(RobotParameters, "robot"),
+        mismatch=dict(parts.get("mismatch", {})),
+        controller=make(ControllerConfig, "controller", bounds=bounds),
+        observer=make(ObserverConfig, "observer", bounds=bounds),
+        x_reference=make(Profile, "x_reference"),
+        delta_reference=make(Profile, "delta_reference"),
+        slope=make(SlopeProfile, "slope"),
+    )  # fmt: skip
 
 
 def scenario_from_mapping(data: Any, *, where: str = "scenario") -> Scenario:
     """Validate a parsed YAML mapping into a :class:`Scenario`; errors name the field."""
-    top = _mapping(
-        data,
-        where,
-        {
-            "name",
-            "description",
-            "duration",
-            "initial_state",
-            "robot",
-            "plant",
-            "control",
-            "observer",
-            "reference",
-            "slope",
-            "disturbance",
-            "noise",
-        },
-    )
-    if "name" not in top or not isinstance(top["name"], str) or not top["name"]:
-        raise ConfigError(f"'{where}': 'name' is required and must be a non-empty string")
-    if "duration" not in top:
-        raise ConfigError(f"'{where}': 'duration' is required")
-    plant = _mapping(top.get("plant"), "plant", {"model", "step", "mismatch"})
-    control = _mapping(
-        top.get("control"),
-        "control",
-        {
-            "rate",
-            "model",
-            "law",
-            "k",
-            "epsilon",
-            "beta",
-            "lambda",
-            "sliding_poles",
-            "torque_limit",
-            "psi_reference",
-            "bounds",
-        },
-    )
-    observer = _mapping(
-        top.get("observer"),
-        "observer",
-        {
-            "theta",
-            "p0",
-            "output_gain",
-            "max_substep",
-            "initial_estimate",
-            "initial_alpha",
-            "start_at_measurement",
-        },  # fmt: skip
-    )
-    reference = _mapping(top.get("reference"), "reference", {"x", "delta"})
-    noise = _mapping(top.get("noise"), "noise", {"power", "seed"})
+    return scenario_from_values(read_mapping(data, where))
 
-    robot = _robot(top.get("robot"))
-    mismatch_data = _mapping(plant.get("mismatch"), "plant.mismatch", set(robot.as_dict()))
-    mismatch = {k: _positive(v, f"plant.mismatch.{k}") for k, v in mismatch_data.items()}
 
-    bounds_data = _mapping(control.get("bounds"), "control.bounds", {"psi", "psi_dot", "alpha"})
-    try:
-        bounds = ProlongationBounds(
-            **{k: _positive(v, f"control.bounds.{k}") for k, v in bounds_data.items()}
-        )
-    except ValueError as exc:
-        raise ConfigError(f"'control.bounds': {exc}") from None
-
-    defaults = ControllerConfig()
-    try:
-        controller = ControllerConfig(
-            law=_choice(control.get("law", defaults.law), "control.law", LAWS),
-            k=_positive(control.get("k", defaults.k), "control.k"),
-            epsilon=_positive(control.get("epsilon", defaults.epsilon), "control.epsilon"),
-            beta=_positive(control.get("beta", defaults.beta), "control.beta"),
-            lam=_positive(control.get("lambda", defaults.lam), "control.lambda"),
-            sliding_poles=_vector(
-                control.get("sliding_poles", list(defaults.sliding_poles)),
-                "control.sliding_poles",
-                3,
-            ),
-            torque_limit=_positive(
-                control.get("torque_limit", defaults.torque_limit), "control.torque_limit"
-            ),
-            bounds=bounds,
-        )
-    except ValueError as exc:
-        raise ConfigError(f"'control': {exc}") from None
-
-    obs_defaults = ObserverConfig()
-    try:
-        observer_config = ObserverConfig(
-            theta=_positive(observer.get("theta", obs_defaults.theta), "observer.theta"),
-            p0=_positive(observer.get("p0", obs_defaults.p0), "observer.p0"),
-            output_gain=_positive(
-                observer.get("output_gain", obs_defaults.output_gain), "observer.output_gain"
-            ),
-            max_substep=_positive(
-                observer.get("max_substep", obs_defaults.max_substep), "observer.max_substep"
-            ),
-            initial_estimate=_vector(
-                observer.get("initial_estimate", list(obs_defaults.initial_estimate)),
-                "observer.initial_estimate",
-                6,
-            ),
-            initial_alpha=_number(
-                observer.get("initial_alpha", obs_defaults.initial_alpha), "observer.initial_alpha"
-            ),
-            start_at_measurement=_flag(
-                observer.get("start_at_measurement", obs_defaults.start_at_measurement),
-                "observer.start_at_measurement",
-            ),
-            bounds=bounds,
-        )
-    except ValueError as exc:
-        raise ConfigError(f"'observer': {exc}") from None
-
-    seed = noise.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"'noise.seed' must be a non-negative integer, got {seed!r}")
-    noise_power = _number(noise.get("power", 0.0), "noise.power")
-    if noise_power < 0:
-        raise ConfigError("'noise.power' must be >= 0")
-
-    description = top.get("description", "")
-    if not isinstance(description, str):
-        raise ConfigError("'description' must be a string")
-
-    return Scenario(
-        name=top["name"],
-        description=description,
-        duration=_positive(top["duration"], "duration"),
-        initial_state=_vector(
-            top.get("initial_state", [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]), "initial_state", 6
-        ),
-        robot=robot,
-        plant_model=_choice(plant.get("model", "physical"), "plant.model", MODELS),
-        plant_step=_positive(plant.get("step", 5e-4), "plant.step"),
-        mismatch=mismatch,
-        control_rate=_positive(control.get("rate", 200.0), "control.rate"),
-        control_model=_choice(control.get("model", "physical"), "control.model", MODELS),
-        controller=controller,
-        psi_reference=_choice(
-            control.get("psi_reference", "exact"), "control.psi_reference", PSI_REFERENCE_MODES
-        ),
-        observer=observer_config,
-        x_reference=_profile(reference.get("x"), "reference.x"),
-        delta_reference=_profile(reference.get("delta"), "reference.delta"),
-        slope=_slope(top.get("slope")),
-        disturbance=_disturbance(top.get("disturbance")),
-        noise_power=noise_power,
-        noise_seed=seed,
-    )
+def scenario_value(scenario: Scenario, name: str) -> Any:
+    """The value of scenario tunable ``name`` in ``scenario`` (``rate`` -> its control rate)."""
+    owner, _, attr = SCENARIO_ROWS[name].field.rpartition(".")
+    if owner == "mismatch":
+        return scenario.mismatch.get(attr, 1.0)
+    parent: Any = scenario
+    for part in {"bounds": "controller.bounds"}.get(owner, owner).split("."):
+        parent = getattr(parent, part) if part else parent
+    return getattr(parent, attr)
 
 
 def shipped_scenarios() -> list[str]:
@@ -405,8 +185,15 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
+def load_scenario(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+) -> Scenario:
     """A shipped scenario by name (e.g. ``paper_scenario_1``) or a YAML file path.
+
+    Args:
+        name_or_path: shipped name or YAML path.
+        overrides: scenario tunables ``{name: value}`` set on top of the file (ROS
+            parameters, flags); they are checked like the file's own values.
 
     Raises:
         ConfigError: unknown name, unreadable file, or invalid content (naming the field).
@@ -428,7 +215,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{where}: not valid YAML: {exc}") from None
+        raise ConfigError(f"{where}: not valid YAML: {' '.join(str(exc).split())}") from None
+    for name, value in (overrides or {}).items():
+        if not tunable(name).in_scenario:
+            raise ConfigError(f"'{name}' is not a scenario key")
+        data = set_path(data if isinstance(data, Mapping) else {}, name, value)
     try:
         return scenario_from_mapping(data, where=where)
     except ConfigError as exc:

@@ -7,10 +7,10 @@ description: >
   Balance from psi(0) = 0.2 rad, move 1 m from t = 3 s, hold on a 0.0873 rad (5 degree)
   uphill slope that ramps in over [10 s, 11 s].
 duration: 20.0
+rate: 200.0                      # [Hz] sample rate of the loop
 initial_state: [0.0, 0.2, 0.0, 0.0, 0.0, 0.0]
 plant: {model: physical, step: 5.0e-4}
 control:
-  rate: 200.0
   model: physical
   law: coupled
   torque_limit: 100.0

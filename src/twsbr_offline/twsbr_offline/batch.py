@@ -255,7 +255,7 @@ def _pack(scenario: Scenario) -> _Robot:
             "max_substep": scenario.observer.max_substep,
             "start_at_measurement": scenario.observer.start_at_measurement,
             "psi_paper": scenario.psi_reference == "paper",
-            "alpha_limit": scenario.controller.bounds.alpha,
+            "alpha_limit": scenario.alpha_limit,
             "x_initial": scenario.x_reference.initial,
             "d_initial": scenario.delta_reference.initial,
         },

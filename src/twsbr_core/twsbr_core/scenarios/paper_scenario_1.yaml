@@ -4,10 +4,10 @@ description: >
   Balance from psi(0) = 0.5 rad, follow a trapezoidal-speed move of 4 m, with the friction
   disturbances of section 4 and a 0.1 rad uphill slope that appears at t = 20 s.
 duration: 60.0
+rate: 200.0                      # [Hz] sample rate of the loop
 initial_state: [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]
 plant: {model: physical, step: 5.0e-4}
 control:
-  rate: 200.0
   model: physical
   law: coupled
   k: 16.0

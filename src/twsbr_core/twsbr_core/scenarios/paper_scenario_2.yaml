@@ -4,10 +4,10 @@ description: >
   Scenario 1 plus a 1 rad yaw change starting at t = 45 s, white measurement noise of power
   1e-9 and the second set of disturbances.
 duration: 60.0
+rate: 200.0                      # [Hz] sample rate of the loop
 initial_state: [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]
 plant: {model: physical, step: 5.0e-4}
 control:
-  rate: 200.0
   model: physical
   law: coupled
   k: 16.0
