@@ -78,3 +78,13 @@ def test_overrides_are_checked_like_the_file():
         load_scenario("paper_scenario_1", {"observer.theta": -1.0})
     with pytest.raises(ConfigError, match="'mode' is not a scenario key"):
         load_scenario("paper_scenario_1", {"mode": "realtime"})
+
+
+def test_numbers_with_an_exponent_are_numbers(tmp_path):
+    """YAML 1.2, as rcl reads params files: PyYAML alone would read 1e-9 as a string."""
+    path = tmp_path / "exp.yaml"
+    path.write_text("name: exp\nduration: 2\nnoise: {power: 1e-9}\n")
+    assert load_scenario(path).noise_power == 1e-9
+    path.write_text("name: exp\nduration: 1e308\n")
+    with pytest.raises(ConfigError, match=r"'duration' must be in \(0, 3600\] s, got 1e\+308"):
+        load_scenario(path)

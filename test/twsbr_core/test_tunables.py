@@ -79,7 +79,7 @@ def test_every_row_is_complete() -> None:
 
 def test_scenario_rows_feed_their_dataclass_field() -> None:
     base = load_scenario("paper_scenario_1")
-    for name, row in SCENARIO_ROWS.items():
+    for name in SCENARIO_ROWS:
         value = scenario_value(base, name)  # the field exists and is reachable
         assert value is not None, name
 

@@ -122,3 +122,16 @@ def test_observer_started_at_the_first_measurement(law: str) -> None:
     assert first[COLUMNS.index("x_dot_hat")] == base.observer.initial_estimate[3]
     default = simulate(base).data[0]
     assert default[COLUMNS.index("psi_hat")] == base.observer.initial_estimate[1]
+
+
+def test_the_psi_ref_clamp_is_read_from_its_own_home() -> None:
+    """reference.alpha_limit (Scenario.alpha_limit), not the prolongation bound, clamps
+    psi_ref in the classes, a single run and a batch alike."""
+    base = scenario_with_everything("coupled")  # its slope reaches 0.05 rad
+    clamped = dataclasses.replace(base, alpha_limit=0.01)
+    assert clamped.controller.bounds.alpha == base.controller.bounds.alpha
+    single = simulate(clamped).data
+    assert _same(single, class_loop(clamped))
+    assert _same(next(iter(simulate_batch([clamped]))).data, single)
+    psi_ref = COLUMNS.index("psi_ref")
+    assert not np.array_equal(single[:, psi_ref], simulate(base).data[:, psi_ref])

@@ -58,9 +58,17 @@ def test_bad_scenario_file_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[
     "flags",
     [
         ["--scenario", "no_such_scenario"],
-        ["--scenario", "paper_scenario_1", "--control-rate", "0"],
+        ["--scenario", "paper_scenario_1", "--rate", "0"],
+        ["--scenario", "paper_scenario_1", "--rate", "1e12"],
         ["--scenario", "paper_scenario_1", "--duration", "-1"],
-        ["--scenario", "paper_scenario_1", "--law", "pid"],
+        ["--scenario", "paper_scenario_1", "--duration", "1e308"],
+        ["--scenario", "paper_scenario_1", "--duration", "3600", "--rate", "1000"],
+        ["--scenario", "paper_scenario_1", "--control-law", "pid"],
+        ["--scenario", "paper_scenario_1", "--observer-theta", "nan"],
+        ["--scenario", "paper_scenario_1", "--control-sliding-poles", "-1", "-2"],
+        ["--scenario", "paper_scenario_1", "--plant", "paper", "--control-model", "physical"],
+        ["--scenario", "paper_scenario_1", "--law", "lqr"],
+        ["--scenario", "paper_scenario_1", "--dur", "1"],
         ["--scenario", "paper_scenario_1", "--bogus"],
     ],
 )
@@ -79,3 +87,33 @@ def test_list(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["--list"]) == 0
     names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
     assert "paper_scenario_1" in names and "paper_scenario_2" in names
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--rate", "1e12"], "'rate' must be in [1, 10000] Hz, got 1000000000000.0"),
+        (["--duration", "1e308"], "'duration' must be in (0, 3600] s, got 1e+308"),
+        (["--law", "lqr"], "unrecognized arguments: --law lqr (did you mean --control-law?)"),
+        (["--control-rate", "100"], "(did you mean --rate?)"),
+    ],
+)
+def test_bad_flags_name_the_tunable(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
+) -> None:
+    assert cli.main(["--scenario", "paper_scenario_1", *flags, "--out", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_every_scenario_value_is_a_flag(tmp_path: Path) -> None:
+    """--rate, --control-law and --observer-theta reach the run (metrics.json says so)."""
+    import json
+
+    out = tmp_path / "run"
+    argv = ["--scenario", "paper_scenario_1", "--duration", "0.5", "--rate", "400",
+            "--control-law", "lqr", "--observer-theta", "12", "--no-figures", "--quiet",
+            "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    block = json.loads((out / "metrics.json").read_text())["scenario"]
+    assert block["control_rate"] == 400.0 and block["law"] == "lqr"
+    assert sum(1 for _ in (out / "timeseries.csv").open()) == 1 + 201  # header + 0.5 s at 400 Hz

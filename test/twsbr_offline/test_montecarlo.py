@@ -255,7 +255,9 @@ def test_same_seed_same_csv_whatever_the_chunking(mc_run: Path, tmp_path: Path) 
     [
         (["--vary", "slope=uniform(1,0)"], "'slope=uniform(1,0)'"),
         (["--vary", "mass=1"], "unknown quantity"),
-        (["--law", "pid"], "invalid choice"),
+        (["--control-law", "pid"], "'control.law' must be one of"),
+        (["--law", "lqr"], "did you mean --control-law?"),
+        (["--noise-seed", "3"], "unrecognized arguments"),  # each run draws its own
         (["--n", "0"], "--n"),
     ],
 )

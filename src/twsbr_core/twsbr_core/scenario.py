@@ -24,6 +24,7 @@ row (finite, within the documented range), and the error names the key.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -116,6 +117,21 @@ class Scenario:
 
 # --------------------------------------------------------------------------------------------
 # Loading and validation.
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats: ``1e-9`` and ``1e308`` are numbers (YAML 1.1,
+    PyYAML's default, reads them as strings), as ROS params files and rcl read them."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text as the scenario loader does (safe, YAML 1.2 floats)."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
 def _owner_sections() -> dict[str, str]:
     """Scenario attribute a row feeds (``controller``) -> its section of the file (``control``)."""
     sections: dict[str, str] = {}
@@ -213,7 +229,7 @@ def load_scenario(
         text = resource.read_text(encoding="utf-8")
         where = str(name_or_path)
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{where}: not valid YAML: {' '.join(str(exc).split())}") from None
     for name, value in (overrides or {}).items():

@@ -2,9 +2,12 @@
 
 Usage::
 
-    twsbr-simulate --scenario NAME|FILE [--law coupled|paper] [--plant physical|paper]
-                   [--control-rate HZ] [--duration S] --out DIR [--no-figures] [--quiet]
+    twsbr-simulate --scenario NAME|FILE [--plant physical|paper] [--SCENARIO-KEY VALUE ...]
+                   --out DIR [--no-figures] [--quiet]
     twsbr-simulate --list
+
+Every scenario key with one value is a flag (``--rate 1000``, ``--control-law paper``,
+``--observer-theta 12``, ``--duration 20``: :func:`twsbr_core.tunables.flag`).
 
 Writes, all or nothing (a failed run leaves no DIR behind, an existing DIR untouched)::
 
@@ -20,15 +23,23 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from twsbr_core.control import LAWS
 from twsbr_core.models import MODELS
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import Scenario, load_scenario, shipped_scenarios
+from twsbr_core.tunables import (
+    RECORDS,
+    SCENARIO_ROWS,
+    add_flags,
+    closest_flag,
+    flag,
+    flag_values,
+)
 
 PROG = "twsbr-simulate"
 
@@ -38,7 +49,22 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """Errors raise :class:`_UsageError` (one line), no abbreviated flags (no synonyms), and an
+    unknown flag is answered with the closest known one."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # type: ignore[override]
+        unknown = re.match(r"unrecognized arguments: (.*)", message)
+        if unknown:
+            flags = [s for action in self._actions for s in action.option_strings]
+            for token in unknown.group(1).split():
+                close = closest_flag(token, flags) if token.startswith("--") else None
+                if close:
+                    message += f" (did you mean {close}?)"
+                    break
         raise _UsageError(message)
 
 
@@ -50,16 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--scenario", metavar="NAME|FILE", help="shipped scenario name (see --list) or a YAML file"
     )
-    parser.add_argument("--law", choices=LAWS, help="override the control law")
-    parser.add_argument(
-        "--plant",
-        choices=sorted(MODELS),
-        help="override the plant model (also the controller's internal model)",
-    )
-    parser.add_argument(
-        "--control-rate", type=float, metavar="HZ", help="observer/controller sample rate [Hz]"
-    )
-    parser.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
+    add_plant_flag(parser)
+    add_scenario_flags(parser)
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (replaced)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument(
@@ -69,6 +87,50 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--list", action="store_true", help="list the shipped scenarios")
     return parser
+
+
+#: Scenario tunables that ``twsbr-simulate`` and ``twsbr-montecarlo`` take as flags: every key
+#: with one value (not the lists of moves, slope changes and disturbances; not the metadata).
+SCENARIO_FLAGS = tuple(
+    name for name, row in SCENARIO_ROWS.items()
+    if row.kind != RECORDS and name not in ("name", "description")
+)
+
+
+def add_plant_flag(parser: argparse.ArgumentParser, choices: Sequence[str] = ()) -> None:
+    """``--plant``: not a tunable, a shorthand for plant.model and control.model together."""
+    parser.add_argument(
+        "--plant", choices=(*sorted(MODELS), *choices),
+        help="the plant model, also the controller's internal model (plant.model and "
+        "control.model together)",
+    )
+
+
+def add_scenario_flags(parser: argparse.ArgumentParser, exclude: Sequence[str] = ()) -> None:
+    """The flags of :data:`SCENARIO_FLAGS` (minus ``exclude``), in a group of their own."""
+    group = parser.add_argument_group(
+        "scenario values", "Each sets one scenario key (flag = the key with '.' and '_' as '-'; "
+        "unset: the scenario's value). See the README's parameter table.",
+    )
+    add_flags(group, [n for n in SCENARIO_FLAGS if n not in exclude])
+
+
+def scenario_overrides(
+    args: argparse.Namespace, names: Sequence[str] = SCENARIO_FLAGS
+) -> dict[str, Any]:
+    """The scenario values set by flags (``--plant`` expanded).
+
+    Raises:
+        ConfigError: ``--plant`` together with --plant-model or --control-model.
+    """
+    values = flag_values(args, names)
+    plant = getattr(args, "plant", None)
+    if plant in MODELS:
+        both = [flag(n) for n in ("plant.model", "control.model") if n in values]
+        if both:
+            raise ConfigError(f"--plant sets plant.model and control.model: not with {both[0]}")
+        values["plant.model"] = values["control.model"] = plant
+    return values
 
 
 def _error(message: str, prog: str = PROG) -> int:
@@ -196,12 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if out.exists() and not out.is_dir():
         return _error(f"--out {out} exists and is not a folder")
     try:
-        scenario = load_scenario(args.scenario).with_overrides(
-            law=args.law,
-            plant=args.plant,
-            control_rate=args.control_rate,
-            duration=args.duration,
-        )
+        scenario = load_scenario(args.scenario, scenario_overrides(args))
     except ConfigError as exc:
         return _error(str(exc))
 

@@ -80,8 +80,6 @@ from typing import Any
 
 import numpy as np
 
-from twsbr_core.control import LAWS
-from twsbr_core.models import MODELS
 from twsbr_core.params import ConfigError, RobotParameters
 from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.scenario import Scenario, load_scenario
@@ -640,9 +638,13 @@ def _error(message: str) -> int:
     return report(message, PROG)
 
 
+#: Scenario keys that are no flags here: every run draws its own noise seed.
+NOT_FLAGS = ("noise.seed",)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twsbr-montecarlo`` parser (errors raise, as in :mod:`twsbr_offline.cli`)."""
-    from .cli import _Parser
+    from .cli import _Parser, add_plant_flag, add_scenario_flags
 
     parser = _Parser(
         prog=PROG,
@@ -660,10 +662,8 @@ def build_parser() -> argparse.ArgumentParser:
         + ")",
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--law", choices=LAWS, help="override the control law")
-    parser.add_argument("--plant", choices=sorted(MODELS), help="override plant + internal model")
-    parser.add_argument("--control-rate", type=float, metavar="HZ", help="sample rate [Hz]")
-    parser.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
+    add_plant_flag(parser)
+    add_scenario_flags(parser, exclude=NOT_FLAGS)
     parser.add_argument("--chunk-size", type=int, default=64, help="robots per batch")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (replaced)")
     parser.add_argument("--no-figures", action="store_true", help="skip the histograms")
@@ -692,7 +692,7 @@ def format_summary(summary: Mapping[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-montecarlo``: 0 success, 2 bad command line or scenario."""
-    from .cli import parse_command_line
+    from .cli import parse_command_line, scenario_overrides
 
     args = parse_command_line(build_parser(), argv, PROG)
     if isinstance(args, int):
@@ -713,9 +713,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _error(f"--out {out} exists and is not a folder")
     try:
         specs = parse_specs(args.vary if args.vary else DEFAULT_VARY)
-        base = load_scenario(args.scenario).with_overrides(
-            law=args.law, plant=args.plant, control_rate=args.control_rate, duration=args.duration
-        )
+        base = load_scenario(args.scenario, scenario_overrides(args))
         sample_draws(specs, args.seed, args.n)  # domain errors before any simulation
     except ConfigError as exc:
         return _error(str(exc))
