@@ -149,11 +149,14 @@ class GraphRun:
 
 
 def run_graph(env: dict[str, str], sim_params: list[str], common: list[str],
-              timeout: float) -> GraphRun:
-    """Start the three downstream nodes and the simulator; wait for the simulator to exit."""
+              timeout: float, rate_hz: float) -> GraphRun:
+    """Start the three downstream nodes and the simulator; wait for the simulator to exit.
+
+    The observer gets the rate too: its dropout monitor is sized from it."""
     py = sys.executable
+    own = {name: _param('rate', rate_hz) if name == 'observer' else [] for name, _ in NODES}
     procs = {
-        name: subprocess.Popen([py, '-m', module, '--ros-args', *common], env=env,
+        name: subprocess.Popen([py, '-m', module, '--ros-args', *common, *own[name]], env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
         for name, module in NODES
@@ -200,8 +203,8 @@ def lockstep(env: dict[str, str]) -> Lockstep:
     """Four processes, no recorder."""
     common = _param('scenario', SCENARIO) + _param('use_sim_time', True)
     sim = (_param('mode', 'lockstep') + _param('wait_for_monitor', False)
-           + _param('duration', LOCKSTEP_S) + _param('rate_hz', LOCKSTEP_RATE_HZ))
-    run = run_graph(env, sim, common, timeout=120)
+           + _param('duration', LOCKSTEP_S) + _param('rate', LOCKSTEP_RATE_HZ))
+    run = run_graph(env, sim, common, timeout=120, rate_hz=LOCKSTEP_RATE_HZ)
     n, wall, rate = _sim_result(run.stderr)
     return Lockstep(n, wall, rate, {k: 1e6 * v / n for k, v in run.cpu_s.items()})
 
@@ -300,11 +303,11 @@ def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
     spinner.start()
     node_env = dict(env, TWSBR_EXECUTOR=executor)
     common = _param('scenario', REALTIME_SCENARIO)
-    sim = (_param('mode', 'realtime') + _param('rate_hz', rate_hz)
+    sim = (_param('mode', 'realtime') + _param('rate', rate_hz)
            + _param('duration', seconds) + _param('wait_for_monitor', True))
     result = Latency(label, rate_hz, seconds)
     try:
-        run = run_graph(node_env, sim, common, timeout=seconds + 60)
+        run = run_graph(node_env, sim, common, timeout=seconds + 60, rate_hz=rate_hz)
         time.sleep(0.2)  # last messages in flight
     finally:
         stopped.set_result(None)

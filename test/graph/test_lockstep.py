@@ -51,11 +51,11 @@ def test_lockstep_graph_matches_offline(ros_env: dict[str, str], tmp_path: Path)
 def test_lqr_baseline_runs_in_the_graph_like_offline(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
-    """``--law lqr`` gives controller and observer the baseline (LQR + linear observer)."""
+    """``--control-law lqr`` gives controller and observer the baseline (LQR + linear observer)."""
     out = tmp_path / 'lqr'
     cmd = [
         sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
-        '--mode', 'lockstep', '--duration', '3', '--law', 'lqr', '--timeout', '60',
+        '--mode', 'lockstep', '--duration', '3', '--control-law', 'lqr', '--timeout', '60',
         '--no-figures', '--out', str(out),
     ]
     proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=90)

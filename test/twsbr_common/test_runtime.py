@@ -23,8 +23,8 @@ pytestmark = pytest.mark.ros
 def test_main_returns_nonzero_on_bad_parameters(ros_env: dict[str, str],
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv('ROS_DOMAIN_ID', ros_env['ROS_DOMAIN_ID'])
-    assert observer_main(['observer', '--ros-args', '-p', 'theta:=-2.0']) != 0
-    assert controller_main(['controller', '--ros-args', '-p', 'law:=bogus']) != 0
+    assert observer_main(['observer', '--ros-args', '-p', 'observer.theta:=-2.0']) != 0
+    assert controller_main(['controller', '--ros-args', '-p', 'control.law:=bogus']) != 0
 
 
 def _clock_subscriptions(node) -> int:  # noqa: ANN001

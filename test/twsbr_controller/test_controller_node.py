@@ -140,14 +140,14 @@ def test_controller_counts_garbage_latches_on_invalid_and_fallen_estimates_and_r
 
 def test_controller_rejects_unknown_law(context: Context) -> None:
     with pytest.raises(ConfigError, match='law'):
-        ControllerNode(context=context, parameter_overrides=[Parameter('law', value='pid')])
+        ControllerNode(context=context, parameter_overrides=[Parameter('control.law', value='pid')])
 
 
 def test_controller_split_order_and_limit_on_the_wire(context: Context) -> None:
     joints = ['right_wheel_joint', 'left_wheel_joint']  # reversed: data = [C_R, C_L]
     limit = 20.0  # clips C_L only: C_L = 40 N m requested, C_R = -4.3 N m
     node = ControllerNode(context=context, parameter_overrides=[
-        Parameter('wheel_joints', value=joints), Parameter('torque_limit', value=limit)])
+        Parameter('wheel_joints', value=joints), Parameter('control.torque_limit', value=limit)])
     probe = Node('probe', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

@@ -105,7 +105,7 @@ def test_observer_buffers_stay_bounded_under_a_flood_of_plausible_messages(
 # Parameter validation.
 def test_observer_rejects_nonpositive_theta(context: Context) -> None:
     with pytest.raises(Exception, match='theta'):
-        ObserverNode(context=context, parameter_overrides=[Parameter('theta', value=-1.0)])
+        ObserverNode(context=context, parameter_overrides=[Parameter('observer.theta', value=-1.0)])
 
 
 # ----------------------------------------------------------------------------------------
@@ -156,3 +156,26 @@ def test_observer_waits_for_command_and_matches_core(context: Context) -> None:
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+@pytest.mark.parametrize(("rate", "gaps"), [(100.0, 0), (None, 9)])
+def test_dropouts_are_counted_at_the_overridden_rate(
+    context: Context, rate: float | None, gaps: int
+) -> None:
+    """Issue 12's defect: the dropout monitor used the scenario's 200 Hz whatever ``rate``
+    said, so at 100 Hz every sample looked like a gap. With ``rate`` set it is sized from it."""
+    overrides = [] if rate is None else [Parameter("rate", value=rate)]
+    node = ObserverNode(context=context, parameter_overrides=overrides)
+    h = Harness(context, node)
+    try:
+        states = h.sub(JointState, topics.ESTIMATED_STATE)
+        meas = h.pub(JointState, topics.MEASURED_POSITIONS)
+        assert h.spin_until(lambda: meas.get_subscription_count() >= 1)
+        time.sleep(0.3)
+        for k in range(10):  # 100 Hz: 10 ms apart
+            meas.publish(joint_state(k * 2 * STEP_NS, NAMES, (0.0, 0.05, 0.0)))
+        assert h.spin_until(lambda: len(states) >= 10)
+        assert node.dropouts.gaps == gaps
+        assert node.dropouts.missing == gaps  # one 5 ms sample "missing" per 10 ms gap
+    finally:
+        h.close()

@@ -46,3 +46,20 @@ def test_reference_node_publishes_core_reference(context: Context) -> None:
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_alpha_limit_is_the_references_own(context: Context) -> None:
+    """``reference.alpha_limit`` clamps psi_ref's alpha-hat and nothing else: the prolongation
+    bounds of controller and observer keep the scenario's (issue 12's second defect)."""
+    from rclpy.parameter import Parameter
+
+    node = ReferenceNode(context=context,
+                         parameter_overrides=[Parameter('reference.alpha_limit', value=0.05)])
+    try:
+        assert node.reference.alpha_limit == 0.05 == node.scenario.alpha_limit
+        assert node.scenario.controller.bounds.alpha == 0.6
+        assert node.scenario.observer.bounds.alpha == 0.6
+        clamped = node.reference.psi_reference(0.2)
+        assert clamped == node.reference.psi_reference(0.05) > node.reference.psi_reference(0.04)
+    finally:
+        node.destroy_node()

@@ -56,7 +56,7 @@ def test_adapter_node_measures_and_commands(ros_env: dict[str, str]) -> None:
             Parameter('command_joints', value=['right_wheel_joint', 'left_wheel_joint']),
             Parameter('effort_controller', value='wheels'),
             Parameter('pairing', value='exact'),
-            Parameter('command_timeout', value=0.3),
+            Parameter('hold_timeout', value=0.3),
             Parameter('x_initial', value=0.25),
         ])
         probe = Node('probe', context=ctx)
@@ -129,7 +129,7 @@ def test_adapter_clamps_and_counts_commands_one_to_one(context: Context) -> None
         context=context,
         parameter_overrides=[
             Parameter("effort_controller", value="wheels"),
-            Parameter("torque_limit", value=20.0),
+            Parameter("actuator.torque_limit", value=20.0),
         ],
     )
     h = Harness(context, node)

@@ -29,7 +29,7 @@ def test_sim_clamps_over_limit_commands_rejects_garbage_and_zeroes_after_hold_ti
             Parameter("mode", value="realtime"),
             Parameter("wait_for_graph", value=False),
             Parameter("exit_at_end", value=False),
-            Parameter("torque_limit", value=20.0),
+            Parameter("actuator.torque_limit", value=20.0),
             Parameter("hold_timeout", value=0.3),
         ],
     )

@@ -50,14 +50,21 @@ from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_common import topics
-from twsbr_common.executors import default_ros_env, make_executor
-from twsbr_common.params import scenario_from_parameters
+from twsbr_common.executors import check_environment, default_ros_env, make_executor
+from twsbr_common.params import node_parameters, process_commands
 from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
-from twsbr_core.control import LAWS
 from twsbr_core.loop import COLUMNS
 from twsbr_core.params import ConfigError
+from twsbr_core.scenario import load_scenario
 from twsbr_core.timebase import time_from_ns
-from twsbr_offline.cli import scenario_block
+from twsbr_core.tunables import TUNABLES, add_flags, flag, flag_values, tunable
+from twsbr_offline.cli import _error as report_error
+from twsbr_offline.cli import (
+    _Parser,
+    add_plant_flag,
+    parse_command_line,
+    scenario_block,
+)
 from twsbr_offline.figures import write_figures
 from twsbr_offline.io import write_json_atomic, write_timeseries_csv
 from twsbr_offline.metrics import compute_metrics
@@ -75,6 +82,7 @@ DRAIN_TIMEOUT_S = 3.0
 SIGINT_TIMEOUT_S = 5.0
 SIGTERM_TIMEOUT_S = 2.0
 
+PROG = 'twsbr-launch'
 EXIT_NODE_FAILED = 1
 EXIT_CONFIG = 2
 
@@ -205,63 +213,73 @@ class Monitor(Node):
         return {name: data[:, i] for i, name in enumerate(COLUMNS)}
 
 
-def _param(name: str, value: Any) -> list[str]:
-    if isinstance(value, bool):
-        text = 'true' if value else 'false'
-    elif isinstance(value, float):
-        text = repr(value)  # always with a decimal point or exponent: a ROS double
-    else:
-        text = str(value)
-    return ['-p', f'{name}:={text}']
+#: Parameters the launcher sets itself (no flags): the simulator waits for the monitor and
+#: exits at the end; ``scenario`` and ``mode`` are flags, given to every node that takes them.
+LAUNCHER_SETS = ('wait_for_monitor', 'exit_at_end')
+
+
+def flag_names() -> list[str]:
+    """The tunables ``twsbr-launch`` takes as flags: every one its nodes declare, in the
+    table's order, except :data:`LAUNCHER_SETS`."""
+    used = {name for names in node_parameters(NODES).values() for name in names}
+    first = ['scenario', 'mode']
+    return first + [n for n in TUNABLES if n in used and n not in (*LAUNCHER_SETS, *first)]
+
+
+def scenario_path(scenario: str) -> str:
+    """A scenario file as an absolute path (the nodes may run elsewhere); a name unchanged."""
+    if Path(scenario).suffix in ('.yaml', '.yml') or Path(scenario).exists():
+        return str(Path(scenario).resolve())
+    return scenario
+
+
+def launch_values(args: argparse.Namespace) -> dict[str, Any]:
+    """Every tunable the parsed launcher arguments set (``--plant`` expanded), plus the
+    launcher's own: ``scenario`` (a file as an absolute path), ``mode``,
+    ``wait_for_monitor`` and ``exit_at_end``.
+
+    Works on any namespace (tests build their own): a missing attribute is unset.
+
+    Raises:
+        ConfigError: ``--plant`` together with --plant-model or --control-model.
+    """
+    values = flag_values(args, [n for n in TUNABLES if n not in ('scenario', 'mode')])
+    plant = _model_plant(getattr(args, 'plant', None))
+    if plant is not None:
+        clash = [n for n in ('plant.model', 'control.model') if n in values]
+        if clash:
+            raise ConfigError(f'--plant sets plant.model and control.model: not with '
+                              f'{flag(clash[0])}')
+        values['plant.model'] = values['control.model'] = plant
+    scenario = getattr(args, 'scenario', None) or tunable('scenario').default
+    values['scenario'] = scenario_path(scenario)
+    values['mode'] = getattr(args, 'mode', None) or tunable('mode').default
+    values.update(wait_for_monitor=True, exit_at_end=True)
+    return values
 
 
 def node_commands(args: argparse.Namespace) -> dict[str, list[str]]:
     """Command line of each node process for the parsed launcher arguments."""
-    scenario = args.scenario
-    if Path(scenario).suffix in ('.yaml', '.yml') or Path(scenario).exists():
-        scenario = str(Path(scenario).resolve())
-    common = _param('scenario', scenario)
-    if args.mode == 'lockstep':
-        common += _param('use_sim_time', True)
-    per_node: dict[str, list[str]] = {name: [] for name, _ in NODES}
-    per_node['sim'] += _param('mode', args.mode) + _param('wait_for_monitor', True)
-    per_node['sim'] += _param('exit_at_end', True)
-    if args.duration is not None:
-        per_node['sim'] += _param('duration', float(args.duration))
-    if args.rate is not None:
-        per_node['sim'] += _param('rate_hz', float(args.rate))
-    if args.plant in ('physical', 'paper'):  # as Scenario.with_overrides(plant=)
-        per_node['sim'] += _param('plant_model', args.plant)
-        for name in ('observer', 'reference', 'controller'):
-            per_node[name] += _param('model', args.plant)
-    if args.law is not None:  # the observer too: law lqr pairs with the linear observer
-        per_node['controller'] += _param('law', args.law)
-        per_node['observer'] += _param('law', args.law)
-    return {
-        name: [sys.executable, '-m', module, '--ros-args', *common, *per_node[name]]
-        for name, module in NODES
-    }
+    return process_commands(NODES, launch_values(args))
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog='twsbr-launch', description='Run the twsbr ROS 2 graph on a scenario and record it.'
+    parser = _Parser(
+        prog=PROG, description='Run the twsbr ROS 2 graph on a scenario and record it.'
     )
-    parser.add_argument('--scenario', default='paper_scenario_1',
-                        help='shipped scenario name or YAML file (default: %(default)s)')
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
-    parser.add_argument('--duration', type=float, help='run length [s] (default: scenario)')
-    parser.add_argument('--law', choices=LAWS, help='control law override')
-    parser.add_argument('--plant', choices=('physical', 'paper', 'mujoco'),
-                        help='plant and internal model override; mujoco: the MuJoCo plant '
-                        'behind the ros2_control adapter (internal model from the scenario)')
-    parser.add_argument('--rate', type=float, help='control/sample rate [Hz]')
+    add_plant_flag(parser, choices=('mujoco',))
     parser.add_argument('--record', action='store_true',
                         help='also record a rosbag2 bag (MCAP) into OUT/bag with twsbr-record')
     parser.add_argument('--no-figures', action='store_true', help='skip DIR/figures/*.png')
     parser.add_argument('--timeout', type=float, default=0.0,
                         help='abort after this many wall seconds (0 = none)')
-    parser.add_argument('--out', required=True, type=Path, help='output directory')
+    parser.add_argument('--out', type=Path, help='output directory (required)')
+    group = parser.add_argument_group(
+        'parameters', "Each sets the ROS parameter of that name on every node that declares it "
+        "(flag = the name with '.' and '_' as '-'; unset: the node's default or the "
+        "scenario's value). See the README's parameter tables.",
+    )
+    add_flags(group, flag_names())
     return parser
 
 
@@ -275,17 +293,17 @@ class _Stop:
         self.signum = signum
 
 
-def _model_plant(plant: str | None) -> str:
-    """The model-plant override ('' = scenario; the MuJoCo plant keeps the scenario's model)."""
-    return plant if plant in ('physical', 'paper') else ''
+def _model_plant(plant: str | None) -> str | None:
+    """The model-plant preset (the MuJoCo plant keeps the scenario's internal model)."""
+    return plant if plant in ('physical', 'paper') else None
 
 
 def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
     """Node processes of the chosen plant: the model simulator, or MuJoCo + adapter."""
     if args.plant == 'mujoco':
-        from twsbr_mujoco.graph import node_commands_from_args  # optional package
+        from twsbr_mujoco.graph import graph_commands as mujoco_commands  # optional package
 
-        return node_commands_from_args(args)
+        return mujoco_commands(launch_values(args))
     return node_commands(args)
 
 
@@ -306,25 +324,23 @@ def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-launch``; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    args = parse_command_line(build_parser(), argv, PROG)
+    if isinstance(args, int):
+        return args
+    if args.out is None:
+        return report_error('--out DIR is required', PROG)
     if args.plant == 'mujoco' and importlib.util.find_spec('twsbr_mujoco') is None:
-        print('twsbr-launch: --plant mujoco needs the twsbr_mujoco package', file=sys.stderr)
-        return EXIT_CONFIG
+        return report_error('--plant mujoco needs the twsbr_mujoco package', PROG)
     if args.record and importlib.util.find_spec('twsbr_tools') is None:
-        print('twsbr-launch: --record needs the twsbr_tools package', file=sys.stderr)
-        return EXIT_CONFIG
+        return report_error('--record needs the twsbr_tools package', PROG)
     try:
-        scenario = scenario_from_parameters(
-            args.scenario,
-            duration=args.duration or 0.0,
-            control_rate=args.rate or 0.0,
-            law=args.law or '',
-            plant_model=_model_plant(args.plant),
-            control_model=_model_plant(args.plant),
-        )
-    except (ConfigError, ValueError) as exc:
-        print(f'twsbr-launch: {exc}', file=sys.stderr)
-        return EXIT_CONFIG
+        check_environment()
+        values = launch_values(args)
+        scenario = load_scenario(values['scenario'],
+                                 {n: v for n, v in values.items() if tunable(n).in_scenario})
+        commands = graph_commands(args)  # every value is declared by some node
+    except ConfigError as exc:
+        return report_error(str(exc), PROG)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     if args.record and (out / 'bag').exists():
@@ -354,7 +370,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder['record'] = subprocess.Popen(
                 record_command(out), env=env, start_new_session=True
             )
-        for name, cmd in graph_commands(args).items():
+        for name, cmd in commands.items():
             procs[name] = subprocess.Popen(cmd, env=env, start_new_session=True)
         while True:
             if stop.signum is not None:
@@ -404,7 +420,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status or EXIT_NODE_FAILED
     metrics = compute_metrics(series, wall_seconds=wall)
     metrics['scenario'] = scenario_block(scenario)
-    metrics['mode'] = args.mode
+    metrics['mode'] = values['mode']
     metrics['samples'] = n
     metrics['steps_per_second'] = n / wall if wall else None
     write_json_atomic(out / 'metrics.json', metrics)

@@ -9,6 +9,8 @@ from collections.abc import Mapping
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 
+from twsbr_core.params import ConfigError
+
 #: Discovery range used when the caller has not chosen one: keep DDS on loopback.
 DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 
@@ -44,6 +46,38 @@ def make_executor(context: Context | None = None, kind: str | None = None) -> Ex
     except ImportError:
         return SingleThreadedExecutor(context=context)
     return EventsExecutor(context=context)
+
+
+#: Values of ``ROS_AUTOMATIC_DISCOVERY_RANGE`` rcl understands.
+DISCOVERY_RANGES = ('OFF', 'LOCALHOST', 'SUBNET', 'SYSTEM_DEFAULT')
+#: Largest ``ROS_DOMAIN_ID`` whose Fast DDS ports exist (above it rmw aborts the process).
+MAX_DOMAIN_ID = 232
+
+
+def check_environment(environ: Mapping[str, str] | None = None) -> None:
+    """Refuse environment values that would otherwise end in a traceback or an abort.
+
+    Checks ``TWSBR_EXECUTOR`` (:data:`EXECUTORS`), ``ROS_DOMAIN_ID`` (an integer in
+    [0, :data:`MAX_DOMAIN_ID`]) and ``ROS_AUTOMATIC_DISCOVERY_RANGE``
+    (:data:`DISCOVERY_RANGES`, which rcl would otherwise replace by LOCALHOST with a warning);
+    unset or empty is fine for each.
+
+    Raises:
+        ConfigError: naming the variable, its value and what is allowed.
+    """
+    env = os.environ if environ is None else environ
+    kind = env.get(EXECUTOR_ENV, '').strip().lower()
+    if kind and kind not in EXECUTORS:
+        raise ConfigError(f'{EXECUTOR_ENV} must be one of {EXECUTORS}, got {env[EXECUTOR_ENV]!r}')
+    domain = env.get('ROS_DOMAIN_ID', '').strip()
+    if domain and not (domain.isdigit() and int(domain) <= MAX_DOMAIN_ID):
+        raise ConfigError(f'ROS_DOMAIN_ID must be an integer in [0, {MAX_DOMAIN_ID}], '
+                          f'got {env["ROS_DOMAIN_ID"]!r}')
+    discovery = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip()
+    if discovery and discovery.upper() not in DISCOVERY_RANGES:
+        raise ConfigError(
+            f'ROS_AUTOMATIC_DISCOVERY_RANGE must be one of {DISCOVERY_RANGES}, got {discovery!r}'
+        )
 
 
 def _is_writable_dir(path: str | None) -> bool:

@@ -30,8 +30,6 @@ from std_srvs.srv import Trigger
 
 from twsbr_core.safety import MeanMax, RejectedInput, VectorCheck, clamp_torques
 
-from .params import declare
-
 #: The diagnostics topic (absolute, as diagnostic_aggregator expects).
 DIAGNOSTICS = "/diagnostics"
 DIAGNOSTICS_QOS = QoSProfile(depth=10)
@@ -63,13 +61,8 @@ class NodeHealth:
     def __init__(self, node: Node, status: StatusFn | None = None) -> None:
         self._node = node
         self._status = status
-        self.period = declare(
-            node,
-            "diagnostics_period",
-            1.0,
-            "Period of the /diagnostics status [s, wall clock] (0 = no diagnostics).",
-            float_range=(0.0, 3600.0),
-        )
+        # Declared by the node with its other parameters (twsbr_common.params).
+        self.period = float(node.get_parameter("diagnostics_period").value)
         self.checks: dict[str, VectorCheck] = {}
         self.latency = MeanMax()
         self._last_warn: dict[str, float] = {}

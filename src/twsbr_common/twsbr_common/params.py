@@ -1,223 +1,291 @@
-"""ROS parameter plumbing shared by the four twsbr nodes.
+"""ROS parameters of the twsbr nodes, declared from the tunables table.
 
-Each node declares its design parameters with :func:`declare` (a described, typed, ranged
-ROS parameter) and turns them into a :class:`~twsbr_core.scenario.Scenario` with
-:func:`scenario_from_parameters`: the scenario named by the ``scenario`` parameter is loaded
-and every non-empty override is applied on top. The core objects are then built from that
-scenario by :mod:`twsbr_core.loop`, so a node computes exactly what the offline
-simulator computes for the same scenario.
+A node lists the tunables it uses (names of :data:`twsbr_core.tunables.TUNABLES`) and
+declares them in one call::
 
-Convention for overrides: an empty string, ``0`` / ``0.0`` or an empty array means "take the
-value from the scenario"; where 0 is itself meaningful (noise power, seed) the sentinel is a
-negative number (documented on the parameter).
+    PARAMETERS = ('scenario', 'rate', 'observer.theta', 'diagnostics_period')
+
+    params = declare_parameters(self, PARAMETERS)
+    self.scenario = params.scenario       # the scenario with the set overrides applied
+    period = params['diagnostics_period']
+
+Each parameter gets a read-only :class:`ParameterDescriptor` (type, description with unit,
+range, what unset means). A scenario tunable is declared typed **without a value**: unset
+means "the scenario's value", no sentinel. A set value is checked by its row
+(:meth:`twsbr_core.tunables.Tunable.parse`: integers are fine where a double is expected,
+``-p rate:=100``) before it is declared.
+
+rclpy ignores overrides (``-p``, params files) of parameters a node never declares; here an
+override the node did not declare is an error naming it and the closest name the node knows
+(:func:`refuse_unknown`), so ``-p torque_limt:=5.0`` stops the node with exit status 2
+instead of running it at 100 N m.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-from collections.abc import Mapping
+import functools
+import importlib
+import sys
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
-    ParameterType,
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from twsbr_core.params import ConfigError
-from twsbr_core.scenario import Scenario, load_scenario
-
-#: Default scenario of every node (a shipped scenario name or a YAML path).
-DEFAULT_SCENARIO = 'paper_scenario_1'
-
-#: Upper end of the ranges of the "positive" float parameters (ROS ranges need a bound).
-_FLOAT_MAX = 1.0e9
+from twsbr_core.scenario import Scenario, load_scenario, scenario_value
+from twsbr_core.tunables import (
+    BOOL,
+    FLOAT,
+    FLOATS,
+    INT,
+    RECORDS,
+    STR,
+    STRS,
+    UNSET,
+    Tunable,
+    closest,
+    format_value,
+    tunable,
+)
 
 _TYPES = {
-    bool: ParameterType.PARAMETER_BOOL,
-    int: ParameterType.PARAMETER_INTEGER,
-    float: ParameterType.PARAMETER_DOUBLE,
-    str: ParameterType.PARAMETER_STRING,
-}
+    FLOAT: Parameter.Type.DOUBLE, INT: Parameter.Type.INTEGER, BOOL: Parameter.Type.BOOL,
+    STR: Parameter.Type.STRING, FLOATS: Parameter.Type.DOUBLE_ARRAY,
+    STRS: Parameter.Type.STRING_ARRAY,
+}  # fmt: skip
 
 
-def declare(
-    node: Node,
-    name: str,
-    default: Any,
-    description: str,
-    *,
-    float_range: tuple[float, float] | None = None,
-    int_range: tuple[int, int] | None = None,
-    read_only: bool = True,
-    constraints: str = '',
-) -> Any:
-    """Declare one parameter with a :class:`ParameterDescriptor` and return its value.
+def unset_text(row: Tunable, has_scenario: bool = True) -> str:
+    """What an unset parameter of ``row`` means on a node (with a ``scenario`` parameter, or
+    not), for descriptions and params files."""
+    if row.in_scenario:
+        return "the scenario's value" if has_scenario else 'the default'
+    if row.unset_from:
+        return f'the value of {row.unset_from}'
+    return row.unset
 
-    Args:
-        node: the node that owns the parameter.
-        name: parameter name.
-        default: default value; its Python type fixes the ROS type (lists: arrays).
-        description: human-readable meaning, with SI units.
-        float_range: inclusive ``(from, to)`` range of a double parameter.
-        int_range: inclusive ``(from, to)`` range of an integer parameter.
-        read_only: ``True`` when changing it at runtime is unsafe (the core objects are built
-            once, at start-up, from the parameters).
-        constraints: free-text ``additional_constraints`` of the descriptor.
+
+def descriptor(row: Tunable, has_scenario: bool = True) -> ParameterDescriptor:
+    """The read-only descriptor of ``row``'s parameter (type, description, range) on a node
+    with (or without) a ``scenario`` parameter."""
+    if row.kind == RECORDS:
+        raise AssertionError(f'{row.name} is a list of mappings: not a ROS parameter')
+    unit = f' [{row.unit}]' if row.unit else ''
+    unset = unset_text(row, has_scenario)
+    desc = ParameterDescriptor(
+        name=row.name,
+        type=_TYPES[row.kind].value,
+        description=f'{row.description}{unit}' + (f' Unset: {unset}.' if unset else ''),
+        additional_constraints=row.range_text(),
+        read_only=True,  # the core objects are built once, from the values at start-up
+    )
+    if row.range is not None and row.kind in (FLOAT, FLOATS):
+        desc.floating_point_range = [
+            FloatingPointRange(from_value=row.range.low, to_value=row.range.high, step=0.0)
+        ]
+    if row.range is not None and row.kind == INT:
+        desc.integer_range = [
+            IntegerRange(from_value=int(row.range.low), to_value=int(row.range.high), step=0)
+        ]
+    return desc
+
+
+def _ros_value(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def refuse_unknown(node: Node, overrides: Mapping[str, Any]) -> None:
+    """Raise if an override (``-p``, params file) names a parameter ``node`` did not declare.
+
+    rclpy keeps a node's overrides from the command line and its params files (the node's own
+    section and ``/**``) and silently drops those never declared; this compares them with the
+    declared parameters (``use_sim_time`` and rclpy's own included).
 
     Raises:
-        rclpy.exceptions.ParameterException: an override has the wrong type or is out of
-            range (rclpy checks the descriptor when declaring).
+        ConfigError: ``unknown parameter 'torque_limt' for twsbr_controller; did you mean
+            'control.torque_limit'?``
     """
-    descriptor = ParameterDescriptor(
-        name=name,
-        description=description,
-        read_only=read_only,
-        additional_constraints=constraints,
-    )
-    if isinstance(default, list):
-        descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY if (
-            not default or isinstance(default[0], float)
-        ) else ParameterType.PARAMETER_STRING_ARRAY
-    else:
-        descriptor.type = _TYPES[type(default)]
-    if float_range is not None:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=float_range[0], to_value=float_range[1], step=0.0)
-        ]
-    if int_range is not None:
-        descriptor.integer_range = [
-            IntegerRange(from_value=int_range[0], to_value=int_range[1], step=0)
-        ]
-    if isinstance(default, list) and not default:
-        # An empty default has no ROS type: declare a typed parameter without a value.
-        value = node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, descriptor).value
-        return [] if value is None else list(value)
-    return node.declare_parameter(name, default, descriptor).value
+    unknown = sorted(name for name in overrides if not node.has_parameter(name))
+    if not unknown:
+        return
+    declared = list(node._parameters)  # rclpy's declared parameters (no public accessor)
+    parts = []
+    for name in unknown:
+        close = closest(name, declared)
+        parts.append(f"'{name}'" + (f" (did you mean '{close}'?)" if close else ''))
+    known = '' if any(closest(n, declared) for n in unknown) else f'; known: {sorted(declared)}'
+    raise ConfigError(f'unknown parameter{"s" if len(parts) > 1 else ""} for '
+                      f'{node.get_name()}: {", ".join(parts)}{known}')
 
 
-def declare_scenario(node: Node) -> str:
-    """Declare the common ``scenario`` parameter and return it."""
-    return declare(
-        node,
-        'scenario',
-        DEFAULT_SCENARIO,
-        'Scenario: a shipped name (paper_scenario_1, paper_scenario_2) or a YAML file path.',
-    )
+class NodeParameters(Mapping[str, Any]):
+    """The values of one node's tunables.
+
+    ``params[name]`` is the set value; unset, the value of the row's ``unset_from`` tunable,
+    or for a scenario tunable the scenario's value (a node without a scenario: the table's
+    default), or the node-only row's default (``None`` when it has none: the node decides).
+    """
+
+    def __init__(self, names: Sequence[str], values: Mapping[str, Any]) -> None:
+        self._names = tuple(names)
+        self._values = dict(values)  # name -> set value, or None
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in self._names:
+            raise KeyError(f'{name!r} is not a parameter of this node (add it to its list)')
+        return self._resolve(name)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def is_set(self, name: str) -> bool:
+        """Whether ``name`` was given (command line, params file, ``parameter_overrides``)."""
+        return self._values.get(name) is not None
+
+    def _resolve(self, name: str) -> Any:
+        value = self._values.get(name)
+        if value is not None:
+            return value
+        row = tunable(name)
+        if row.unset_from:
+            return self._resolve(row.unset_from)
+        if row.in_scenario and 'scenario' in self._names:
+            return scenario_value(self.scenario, name)
+        default = row.default_value()
+        return None if default is UNSET else default
+
+    @property
+    def overrides(self) -> dict[str, Any]:
+        """The scenario tunables that are set: ``{name: value}``."""
+        return {n: v for n, v in self._values.items() if v is not None and tunable(n).in_scenario}
+
+    @functools.cached_property
+    def scenario(self) -> Scenario:
+        """The scenario named by ``scenario``, with the set scenario tunables on top.
+
+        Raises:
+            ConfigError: unknown scenario, invalid file, or a check across values failed.
+        """
+        if 'scenario' not in self._names:
+            raise AssertionError("this node has no 'scenario' parameter")
+        return load_scenario(self._resolve('scenario'), self.overrides)
 
 
-def positive_range() -> tuple[float, float]:
-    """Range of a "positive, 0 = from scenario" double parameter."""
-    return (0.0, _FLOAT_MAX)
+def declare_parameters(node: Node, names: Sequence[str]) -> NodeParameters:
+    """Declare the tunables ``names`` on ``node`` and return their values.
+
+    Refuses overrides of anything else (:func:`refuse_unknown`), so call it once, with every
+    parameter the node uses, before anything else reads parameters.
+
+    Raises:
+        ConfigError: a bad value (naming the parameter and what is allowed) or an unknown
+            parameter. rclpy's own type check never sees a bad value: each value is checked
+            by its row first.
+    """
+    overrides = {name: p.value for name, p in node._parameter_overrides.items()
+                 if p.type_ != Parameter.Type.NOT_SET}
+    values: dict[str, Any] = {}
+    for name in names:
+        row = tunable(name)
+        if name in overrides:
+            value = row.parse(overrides[name])
+        elif row.in_scenario:
+            value = None  # unset: the scenario's
+        else:
+            default = row.default_value()
+            value = None if default is UNSET else default
+        values[name] = value if (value is not None and name in overrides) else None
+        declared = _ros_value(value) if value is not None else _TYPES[row.kind]
+        node.declare_parameter(
+            name, declared, descriptor(row, 'scenario' in names), ignore_override=True
+        )
+    refuse_unknown(node, overrides)
+    return NodeParameters(names, values)
 
 
-def _replace(obj: Any, where: str, **changes: Any) -> Any:
-    """``dataclasses.replace`` that reports the core's validation error as a ConfigError."""
-    try:
-        return dataclasses.replace(obj, **changes)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f'{where}: {exc}') from None
+def node_parameters(modules: Sequence[tuple[str, str]]) -> dict[str, tuple[str, ...]]:
+    """The tunables each node process declares (its module's ``PARAMETERS``), by key.
+
+    ``modules``: (key, module run with ``python -m``) pairs.
+    """
+    return {key: tuple(importlib.import_module(module).PARAMETERS) for key, module in modules}
 
 
-def _set(values: Mapping[str, Any]) -> dict[str, Any]:
-    """The overrides that are set: drops None, '', 0 and empty sequences."""
-    out = {}
-    for key, value in values.items():
-        if value is None or value == '':
-            continue
-        if hasattr(value, '__len__') and not isinstance(value, str) and len(value) == 0:
-            continue
-        if isinstance(value, int | float) and not isinstance(value, bool) and value == 0:
-            continue
-        out[key] = value
+def process_commands(
+    modules: Sequence[tuple[str, str]], values: Mapping[str, Any], python: str = sys.executable
+) -> dict[str, list[str]]:
+    """``python -m <module> --ros-args -p ...`` per process of ``modules``: each value goes to
+    the processes that declare it (:func:`route`), ``use_sim_time`` to all in lockstep
+    (``values['mode']``, default lockstep).
+
+    Raises:
+        ConfigError: a value no process declares.
+    """
+    routed = route(values, node_parameters(modules))
+    lockstep = values.get('mode', tunable('mode').default) == 'lockstep'
+    sim_time = ['-p', 'use_sim_time:=true'] if lockstep else []
+    return {
+        key: [python, '-m', module, '--ros-args', *sim_time, *ros_arguments(routed[key])]
+        for key, module in modules
+    }
+
+
+def route(
+    values: Mapping[str, Any], processes: Mapping[str, Sequence[str]]
+) -> dict[str, dict[str, Any]]:
+    """Give each value to every process that declares it (``processes``: key -> names).
+
+    Raises:
+        ConfigError: a value no process declares (it would be refused, or silently unused).
+    """
+    routed: dict[str, dict[str, Any]] = {key: {} for key in processes}
+    for name, value in values.items():
+        takers = [key for key, names in processes.items() if name in names]
+        if not takers:
+            raise ConfigError(f"'{name}' is not a parameter of any of {sorted(processes)}")
+        for key in takers:
+            routed[key][name] = value
+    return routed
+
+
+def ros_arguments(values: Mapping[str, Any]) -> list[str]:
+    """``['-p', 'name:=text', ...]`` for ``{name: value}`` (strings quoted: ``'123'`` stays
+    a string)."""
+    out = []
+    for name, value in values.items():
+        if isinstance(value, str):
+            text = _quoted(value)
+        elif isinstance(value, tuple | list) and value and isinstance(value[0], str):
+            text = '[' + ', '.join(_quoted(v) for v in value) + ']'
+        else:
+            text = format_value(value)
+        out += ['-p', f'{name}:={text}']
     return out
 
 
-def scenario_from_parameters(
-    name_or_path: str,
-    *,
-    duration: float = 0.0,
-    control_rate: float = 0.0,
-    law: str = '',
-    plant_model: str = '',
-    control_model: str = '',
-    plant_step: float = 0.0,
-    noise_power: float = -1.0,
-    noise_seed: int = -1,
-    observer: Mapping[str, Any] | None = None,
-    controller: Mapping[str, Any] | None = None,
-    psi_reference: str = '',
-    alpha_limit: float = 0.0,
-) -> Scenario:
-    """Load ``name_or_path`` and apply the node-level overrides that are set.
+def _quoted(text: str) -> str:
+    """``text`` as rcl reads it back as that string: plain when YAML agrees, else quoted
+    (``'123'``, ``'true'``)."""
+    try:
+        if yaml.safe_load(text) == text and not text.startswith(('[', '{', "'", '"')):
+            return text
+    except yaml.YAMLError:
+        pass
+    return "'" + text.replace("'", "''") + "'"
 
-    Args:
-        name_or_path: shipped scenario name or YAML path.
-        duration: run length [s] (0 = scenario).
-        control_rate: observer/controller sample rate [Hz] (0 = scenario).
-        law: ``coupled`` | ``paper`` | ``lqr`` ('' = scenario).
-        plant_model: model of the simulated robot ('' = scenario).
-        control_model: internal model of observer/reference/controller ('' = scenario).
-        plant_step: plant RK4 step [s] (0 = scenario).
-        noise_power: measurement noise power [SI^2 s] (< 0 = scenario; 0 disables noise).
-        noise_seed: noise RNG seed (< 0 = scenario).
-        observer: ObserverConfig field -> value (theta, p0, output_gain, max_substep); 0 = keep.
-        controller: ControllerConfig field -> value (k, epsilon, beta, lam, sliding_poles,
-            torque_limit); 0 / empty = keep.
-        psi_reference: ``exact`` | ``paper`` ('' = scenario).
-        alpha_limit: |alpha-hat| clamp of psi_ref [rad] (0 = scenario's bound).
 
-    Raises:
-        ConfigError: unknown scenario, invalid file, or an invalid override value.
-    """
-    scenario = load_scenario(name_or_path)
-    scenario = scenario.with_overrides(
-        law=law or None,
-        duration=duration or None,
-        control_rate=control_rate or None,
-    )
-    top: dict[str, Any] = {}
-    if plant_model or control_model:
-        # with_overrides(plant=) sets both; here each side may be set on its own.
-        from twsbr_core.models import MODELS
-
-        for value, key in ((plant_model, 'plant_model'), (control_model, 'control_model')):
-            if value:
-                if value not in MODELS:
-                    raise ConfigError(f'{key} must be one of {sorted(MODELS)}, got {value!r}')
-                top[key] = value
-    if plant_step:
-        if not (math.isfinite(plant_step) and plant_step > 0):
-            raise ConfigError(f'plant_step must be > 0, got {plant_step!r}')
-        top['plant_step'] = float(plant_step)
-    if noise_power >= 0:
-        top['noise_power'] = float(noise_power)
-    if noise_seed >= 0:
-        top['noise_seed'] = int(noise_seed)
-    if psi_reference:
-        from twsbr_core.reference import PSI_REFERENCE_MODES
-
-        if psi_reference not in PSI_REFERENCE_MODES:
-            raise ConfigError(
-                f'psi_reference_mode must be one of {PSI_REFERENCE_MODES}, got {psi_reference!r}'
-            )
-        top['psi_reference'] = psi_reference
-    obs_changes = _set(observer or {})
-    if obs_changes:
-        top['observer'] = _replace(scenario.observer, 'observer', **obs_changes)
-    ctl_changes = _set(controller or {})
-    if 'sliding_poles' in ctl_changes:
-        ctl_changes['sliding_poles'] = tuple(float(p) for p in ctl_changes['sliding_poles'])
-    ctrl = scenario.controller
-    if ctl_changes:
-        ctrl = _replace(ctrl, 'controller', **ctl_changes)
-    if alpha_limit:
-        ctrl = _replace(ctrl, 'controller', bounds=_replace(ctrl.bounds, 'alpha_limit',
-                                                            alpha=float(alpha_limit)))
-    if ctrl is not scenario.controller:
-        top['controller'] = ctrl
-    return _replace(scenario, 'scenario', **top) if top else scenario
+__all__ = [
+    'NodeParameters', 'declare_parameters', 'descriptor', 'node_parameters', 'process_commands',
+    'refuse_unknown', 'ros_arguments', 'route',
+    'unset_text',
+]

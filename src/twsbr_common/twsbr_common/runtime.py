@@ -18,17 +18,22 @@ callback less per node (the simulator, which publishes ``/clock``, never subscri
 
 from __future__ import annotations
 
+import re
 import signal
+import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import rclpy
 import rclpy.logging
+import yaml
 from builtin_interfaces.msg import Time
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -38,8 +43,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from twsbr_core.params import ConfigError
 from twsbr_core.timebase import NS_PER_S, split_ns
 
-from .executors import make_executor
-from .params import declare
+from .executors import check_environment, make_executor
 from .qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS  # noqa: F401 - re-exported for the nodes
 
 #: The simulated-time topic (absolute).
@@ -58,6 +62,9 @@ def _no_op() -> None:
 
 #: Exit status of a node whose parameters or scenario are invalid.
 EXIT_CONFIG_ERROR = 2
+
+#: What ``rclpy.init`` raises on bad ROS arguments (e.g. an unparsable ``-p``).
+RCLError = _rclpy.RCLError
 
 #: Errors that mean "bad configuration" (reported, exit non-zero, never spin).
 CONFIG_ERRORS = (ConfigError, ValueError, TypeError, ParameterException)
@@ -106,13 +113,45 @@ class StampClock:
 
 
 def declare_clock_from_stamps(node: Node) -> StampClock:
-    """Declare the ``clock_from_stamps`` parameter and return the node's :class:`StampClock`."""
-    enabled = declare(
-        node, 'clock_from_stamps', True,
-        'With use_sim_time: set the node clock from the stamps of the processed samples '
-        'instead of subscribing to /clock (same time, one message less per sample).',
-    )
-    return StampClock(node, enabled)
+    """The node's :class:`StampClock`, per its (declared) ``clock_from_stamps`` parameter."""
+    return StampClock(node, bool(node.get_parameter('clock_from_stamps').value))
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line, without rcl's source locations (``, at x.c:12``)."""
+    text = re.sub(r',? at /\S+:\d+', '', str(exc))
+    return ' '.join(text.split())
+
+
+def check_params_files(argv: Sequence[str]) -> None:
+    """Every ``--params-file`` of the ROS arguments in ``argv`` is a readable YAML mapping.
+
+    rcl reports a missing or malformed file with an exception from ``rclpy.init`` (and a log
+    line of its own); this says which file and why, in one line.
+
+    Raises:
+        ConfigError: the file and the reason.
+    """
+    inside = False
+    tokens = list(argv)
+    for i, token in enumerate(tokens):
+        if token == '--ros-args':
+            inside = True
+        elif token == '--':
+            inside = False
+        elif inside and token == '--params-file':
+            if i + 1 >= len(tokens):
+                raise ConfigError('--params-file needs a file name')
+            path = Path(tokens[i + 1])
+            try:
+                data = yaml.safe_load(path.read_text(encoding='utf-8'))
+            except OSError as exc:
+                raise ConfigError(f'cannot read params file {path}: {exc.strerror}') from None
+            except yaml.YAMLError as exc:
+                raise ConfigError(f'params file {path} is not valid YAML: {exc}') from None
+            if not isinstance(data, dict):
+                raise ConfigError(f'params file {path} must be a mapping of node names to '
+                                  '{ros__parameters: ...}')
 
 
 def spin_until(
@@ -137,10 +176,14 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
     SIGINT / SIGTERM stop the spinning between callbacks (never inside one, so no publish
     hits a shut-down context) and give 0.
     """
-    rclpy.init(
-        args=list(argv) if argv is not None else None,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    args = list(argv) if argv is not None else sys.argv
+    try:
+        check_environment()
+        check_params_files(args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except (ConfigError, RCLError) as exc:
+        print(f'{logger_name}: error: {one_line(exc)}', file=sys.stderr)
+        return EXIT_CONFIG_ERROR
     signals: list[int] = []
     previous = {
         s: signal.signal(s, lambda signum, frame: signals.append(signum))
@@ -151,7 +194,7 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
         try:
             node = factory()
         except CONFIG_ERRORS as exc:
-            rclpy.logging.get_logger(logger_name).error(f'invalid configuration: {exc}')
+            rclpy.logging.get_logger(logger_name).error(f'invalid configuration: {one_line(exc)}')
             return EXIT_CONFIG_ERROR
         # A steady no-op timer keeps the executor waking up even when no message arrives (the
         # end of a lockstep run): the EventsExecutor's bounded spin can otherwise block in C++

@@ -38,7 +38,6 @@ zero). Status on ``/diagnostics``.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -56,7 +55,7 @@ from twsbr_common.health import (
     NodeHealth,
     create_reset_service,
 )
-from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -66,7 +65,7 @@ from twsbr_common.runtime import (
     use_sim_time,
 )
 from twsbr_core.control import Command, zero_command
-from twsbr_core.loop import FALL_PITCH, build_controller
+from twsbr_core.loop import build_controller
 from twsbr_core.reference import ReferenceSample
 from twsbr_core.safety import (
     ACCELERATION_LIMITS,
@@ -88,6 +87,13 @@ WATCHDOG_PERIOD_S = 0.05
 INVALID_ESTIMATE_REASONS = ('non_finite', 'magnitude')
 
 
+#: The tunables this node uses (twsbr_core.tunables): its ROS parameters.
+PARAMETERS = (
+    'scenario', 'control.law', 'control.model', 'control.k', 'control.epsilon', 'control.beta',
+    'control.lambda', 'control.sliding_poles', 'control.torque_limit', 'wheel_joints',
+    'estimate_timeout', 'fall_pitch', 'diagnostics_period', 'clock_from_stamps',
+)
+
 #: Unpaired inputs kept per stream (by stamp); older ones are dropped, so a stream that
 #: stops pairing (e.g. the reference node died) cannot grow memory without bound.
 MAX_UNPAIRED = 200
@@ -104,44 +110,12 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('twsbr_controller', **kwargs)
-        scenario_name = declare_scenario(self)
-        law = declare(self, 'law', '', "Control law: coupled | paper ('' = scenario).")
-        model = declare(self, 'model', '', "Internal model: physical | paper ('' = scenario).")
-        pos = positive_range()
-        changes = {
-            'k': declare(self, 'k', 0.0, 'Reaching gain k of (21) [torque units] '
-                         '(0 = scenario).', float_range=pos),
-            'epsilon': declare(self, 'epsilon', 0.0, 'Boundary-layer width eps of (21) '
-                               '(0 = scenario).', float_range=pos),
-            'beta': declare(self, 'beta', 0.0, 'Linear reaching gain beta [1/s] (0 = scenario).',
-                            float_range=pos),
-            'lam': declare(self, 'lambda', 0.0, 'lambda of the sliding variable (19) [1/s] '
-                           '(0 = scenario).', float_range=pos),
-            'sliding_poles': declare(self, 'sliding_poles', [],
-                                     'Coupled law: 3 distinct negative poles [1/s] of the '
-                                     'sliding x/psi dynamics (empty = scenario).'),
-            'torque_limit': declare(self, 'torque_limit', 0.0, 'Per-wheel |C_L|, |C_R| limit '
-                                    '[N m] (0 = scenario).', float_range=pos),
-        }
-        self.wheel_joints = list(declare(
-            self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
-            'Joint order of wheel_effort_commands data (one name with left, one with right).',
-        ))
-        self.estimate_timeout = declare(
-            self, 'estimate_timeout', 0.5,
-            'Latch a fault (zero torque) when control samples are more than this far apart '
-            '[s]: in sample time (stamps) in both modes and, on wall time only, since the last '
-            'one (0 = off).', float_range=(0.0, 3600.0),
-        )
-        self.fall_pitch = declare(
-            self, 'fall_pitch', FALL_PITCH,
-            'Latch a fault (zero torque) when |psi-hat| exceeds this [rad] (the robot fell).',
-            float_range=(0.01, math.pi),
-        )
+        params = declare_parameters(self, PARAMETERS)
+        self.wheel_joints = list(params['wheel_joints'])
+        self.estimate_timeout = params['estimate_timeout']
+        self.fall_pitch = params['fall_pitch']
         self._left_index, self._right_index = topics.wheel_order(self.wheel_joints)
-        self.scenario = scenario_from_parameters(
-            scenario_name, law=law, control_model=model, controller=changes
-        )
+        self.scenario = params.scenario
         self.controller = build_controller(self.scenario)
         self.torque_limit = self.scenario.controller.torque_limit
         self._stamp_clock = declare_clock_from_stamps(self)

@@ -16,11 +16,14 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from twsbr_common.params import scenario_from_parameters
+from twsbr_common.params import process_commands
+from twsbr_core.params import ConfigError
+from twsbr_core.scenario import load_scenario
+from twsbr_core.tunables import tunable
 
 #: Node processes: (key, module run with ``python -m``).
 NODES = (
@@ -60,18 +63,6 @@ def config_file(name: str) -> Path:
 ACCEPTANCE_SCENARIO = 'mujoco_move_slope.yaml'
 
 
-def _param(name: str, value: Any) -> list[str]:
-    if isinstance(value, bool):
-        text = 'true' if value else 'false'
-    elif isinstance(value, float):
-        text = repr(value)  # a ROS double always has a decimal point or exponent
-    elif isinstance(value, list | tuple):
-        text = '[' + ', '.join(repr(float(v)) for v in value) + ']'
-    else:
-        text = str(value)
-    return ['-p', f'{name}:={text}']
-
-
 def node_commands(
     scenario: str,
     *,
@@ -91,11 +82,11 @@ def node_commands(
         scenario: shipped scenario name or YAML path (slope, initial state, duration, rate,
             observer/controller settings; the plant ignores its disturbance and noise).
         mode: ``lockstep`` (``/clock``, use_sim_time everywhere) or ``realtime``.
-        duration: run length [s] (None = scenario).
-        rate: control / sample rate [Hz] (None = scenario).
-        law: control law override (None = scenario).
-        model: internal model of observer / reference / controller, ``physical`` | ``paper``
-            (None = scenario).
+        duration: ``duration`` [s] (None = scenario).
+        rate: ``rate`` [Hz] (None = scenario).
+        law: ``control.law`` (None = scenario).
+        model: ``control.model`` of observer / reference / controller, ``physical`` |
+            ``paper`` (None = scenario).
         wait_for_monitor: the plant waits for a recorder (``recorder_ready``) before stepping.
         wheel_axis_signs: (left, right) hinge axis signs, given to plant and adapter alike.
         pairing: adapter joint_states/imu pairing (``exact``: the plant stamps both alike;
@@ -103,62 +94,44 @@ def node_commands(
         python: interpreter of the node processes.
 
     Raises:
-        twsbr_core.params.ConfigError: bad scenario or override.
+        twsbr_core.params.ConfigError: bad scenario or value.
     """
-    if Path(scenario).suffix in ('.yaml', '.yml') or Path(scenario).exists():
-        scenario = str(Path(scenario).resolve())
-    if model is not None and model not in INTERNAL_MODELS:
-        raise ValueError(f'model must be one of {INTERNAL_MODELS}, got {model!r}')
-    sc = scenario_from_parameters(scenario, duration=duration or 0.0,
-                                  control_rate=rate or 0.0, law=law or '',
-                                  control_model=model or '')
-    common = _param('scenario', scenario)
-    if mode == 'lockstep':
-        common += _param('use_sim_time', True)
-    signs = [float(s) for s in wheel_axis_signs]
-    per: dict[str, list[str]] = {key: [] for key, _ in NODES}
-    per['sim'] += _param('mode', mode) + _param('wait_for_monitor', wait_for_monitor)
-    per['sim'] += _param('exit_at_end', True) + _param('wheel_axis_signs', signs)
-    if duration is not None:
-        per['sim'] += _param('duration', float(duration))
-    if rate is not None:
-        per['sim'] += _param('rate_hz', float(rate))
-    per['adapter'] = [
-        *_param('wheel_radius', sc.robot.R), *_param('wheel_separation', sc.robot.D),
-        *_param('wheel_axis_signs', signs),
-        *_param('x_initial', float(sc.initial_state[0])),
-        *_param('delta_initial', float(sc.initial_state[2])),
-        # The plant stamps joint_states and imu of one sample alike, in both modes.
-        *_param('pairing', pairing),
-    ]
-    if model is not None:
-        for key in ('observer', 'reference', 'controller'):
-            per[key] += _param('model', model)
-    if law is not None:  # the observer too: law lqr pairs with the linear observer
-        per['controller'] += _param('law', law)
-        per['observer'] += _param('law', law)
-    return {
-        key: [python, '-m', module, '--ros-args',
-              *(common if key != 'adapter' else common[2:]), *per[key]]
-        for key, module in NODES
-    }
+    values: dict[str, Any] = {'scenario': scenario, 'mode': mode}
+    for name, value in (('duration', duration), ('rate', rate), ('control.law', law),
+                        ('control.model', model)):
+        if value is not None:
+            values[name] = value
+    values.update(wait_for_monitor=wait_for_monitor, wheel_axis_signs=tuple(wheel_axis_signs),
+                  pairing=pairing)
+    return graph_commands(values, python)
 
 
-def node_commands_from_args(args: argparse.Namespace) -> dict[str, list[str]]:
-    """:func:`node_commands` for ``twsbr-launch``'s parsed arguments (``--plant mujoco``).
+def graph_commands(values: Mapping[str, Any], python: str = sys.executable
+                   ) -> dict[str, list[str]]:
+    """The processes for tunable ``values`` (each to the processes that declare it).
 
-    ``args.plant == 'mujoco'`` selects this graph; the internal model stays the scenario's
-    (``physical`` in the shipped scenarios).
+    The adapter gets the scenario's wheel radius ``robot.R``, track ``robot.D`` and initial
+    x / delta; the plant exits at the end of the run.
+
+    Raises:
+        twsbr_core.params.ConfigError: bad scenario or value, or a value no process takes.
     """
-    plant = getattr(args, 'plant', None)
-    return node_commands(
-        args.scenario,
-        mode=args.mode,
-        duration=args.duration,
-        rate=args.rate,
-        law=args.law,
-        model=plant if plant in INTERNAL_MODELS else None,
-    )
+    values = dict(values)
+    values['scenario'] = str(values.get('scenario') or tunable('scenario').default)
+    if Path(values['scenario']).suffix in ('.yaml', '.yml') or Path(values['scenario']).exists():
+        values['scenario'] = str(Path(values['scenario']).resolve())
+    if values.get('control.model') not in (None, *INTERNAL_MODELS):
+        raise ConfigError(f"control.model must be one of {INTERNAL_MODELS}, got "
+                          f"{values['control.model']!r}")
+    sc = load_scenario(values['scenario'],
+                       {n: v for n, v in values.items() if tunable(n).in_scenario})
+    values.setdefault('exit_at_end', True)
+    values.setdefault('pairing', 'exact')  # the plant stamps joint_states and imu alike
+    values.update({
+        'robot.R': sc.robot.R, 'robot.D': sc.robot.D,
+        'x_initial': float(sc.initial_state[0]), 'delta_initial': float(sc.initial_state[2]),
+    })
+    return process_commands(NODES, values, python)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

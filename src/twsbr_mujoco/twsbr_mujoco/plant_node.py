@@ -30,7 +30,7 @@ Modes (``mode``):
 ``realtime``
     After the same barrier, sample 0 is published (again every ``command_timeout``) until the
     first command answers it, which proves the whole loop is connected; then a wall-clock
-    timer at ``rate_hz`` integrates with the last command held (zero-order hold, as
+    timer at ``rate`` integrates with the last command held (zero-order hold, as
     ros2_control's effort interface) and publishes each tick; no ``/clock``. (Starting the
     clock on discovery alone let the robot fall now and then: the command link was matched
     a few samples late, and 0.1 s without torque from a 0.2 rad lean is too much.)
@@ -53,16 +53,22 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Empty, Float64MultiArray
 
 from twsbr_common import topics
-from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import CLOCK_QOS, DATA_QOS, LATCHED_QOS, run_node, set_stamp
 from twsbr_core.loop import FALL_PITCH
 from twsbr_core.params import ConfigError
-from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.timebase import period_ns, time_from_ns
 
 from .model import MujocoConfig, MujocoRobot
 
-MODES = ('lockstep', 'realtime')
+#: The tunables this node uses (twsbr_core.tunables): its ROS parameters. The scenario gives
+#: the slope profile and the initial state (its disturbances and noise are not simulated).
+PARAMETERS = (
+    'scenario', 'mode', 'rate', 'duration', 'plant.step', 'initial_state',
+    'actuator.torque_limit', 'exit_at_end', 'command_timeout', 'wait_for_graph',
+    'wait_for_monitor', 'wheel_joints', 'wheel_axis_signs', 'command_joints',
+    'effort_controller', 'joint_states_topic', 'imu_topic', 'imu_frame_id', 'friction',
+)
 #: Seconds the graph must stay connected before step 0 is published.
 BARRIER_GRACE_S = 0.5
 #: Period [s] of the republication of sample 0 while waiting for the recorder.
@@ -73,109 +79,42 @@ DRAIN_S = 0.3
 WATCHDOG_PERIOD_S = 0.05
 
 
-def slope_from_flat(initial: float, flat: list[float]) -> SlopeProfile:
-    """SlopeProfile from ``[time, value, duration, ...]`` triples (the ROS parameter form)."""
-    if len(flat) % 3:
-        raise ConfigError(f'slope_changes must be [time, value, duration] triples, got {flat!r}')
-    try:
-        changes = tuple(SlopeChange(*flat[i:i + 3]) for i in range(0, len(flat), 3))
-        return SlopeProfile(initial, changes)
-    except ValueError as exc:
-        raise ConfigError(f'slope_changes: {exc}') from None
-
-
 class MujocoPlantNode(Node):
     """ROS wrapper of :class:`twsbr_mujoco.model.MujocoRobot` (see the module docstring)."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('twsbr_mujoco_plant', **kwargs)
-        scenario_name = declare_scenario(self)
-        self.mode = declare(self, 'mode', 'lockstep',
-                            'Timing: lockstep (driven by the commands, /clock) or realtime '
-                            '(wall-clock timer at rate_hz, zero-order hold).',
-                            constraints='lockstep | realtime')
-        rate = declare(self, 'rate_hz', 0.0, 'Sample rate [Hz] (0 = scenario control rate).',
-                       float_range=positive_range())
-        timestep = declare(self, 'timestep', 0.0,
-                           'MuJoCo step [s] (0 = scenario plant.step, 0.5 ms).',
-                           float_range=positive_range())
-        duration = declare(self, 'duration', 0.0, 'Run length [s] (0 = scenario).',
-                           float_range=positive_range())
-        initial_lean = declare(self, 'initial_lean', math.nan,
-                               'Initial pitch psi(0) [rad] from the gravity vertical '
-                               '(NaN = scenario initial_state).')
-        initial_state = declare(self, 'initial_state', [],
-                                'Initial [x, psi, delta, x\', psi\', delta\'] (empty = scenario).')
-        slope_changes = declare(self, 'slope_changes', [],
-                                'Slope profile as [time, value, duration, ...] triples '
-                                '[s, rad, s] from alpha = scenario initial (empty = scenario).')
-        self.exit_at_end = declare(self, 'exit_at_end', True,
-                                   'Exit (status 0) at the end of the run or on a fall.')
-        self.command_timeout = declare(
-            self, 'command_timeout', 1.0,
-            'Lockstep: republish sample 0 (before the first command) / warn (later) after this '
-            'long without a command [s, wall clock].', float_range=(0.01, 3600.0),
-        )
-        self.wait_for_monitor = declare(
-            self, 'wait_for_monitor', False,
-            'Lockstep: also wait for a recorder (ground_truth/state subscriber and its '
-            'recorder_ready) before stepping.',
-        )
-        self.wait_for_graph = declare(
-            self, 'wait_for_graph', True,
-            'Wait before sample 0 until adapter, observer, reference and controller are '
-            'connected (false: start when the command publisher is there).',
-        )
-        self.wheel_joints = list(declare(
-            self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
-            'Wheel joint names (one with left, one with right), in /joint_states order.',
-        ))
-        signs = list(declare(self, 'wheel_axis_signs', [1.0, 1.0],
-                             'Per wheel_joints entry: hinge axis along body +y (+1) or -y (-1).'))
-        command_joints = list(declare(
-            self, 'command_joints', [''],
-            "Joint order of the commands data ([''] = wheel_joints).",
-        ))
-        self.effort_controller = declare(self, 'effort_controller', 'effort_controller',
-                                         'Subscribes /<effort_controller>/commands.')
-        effort_limit = declare(self, 'effort_limit', 0.0,
-                               'Motor torque limit per wheel [N m] (0 = none).',
-                               float_range=(0.0, 1e6))
-        friction = declare(self, 'friction', 2.0, 'Wheel/ground sliding friction coefficient.',
-                           float_range=(1e-6, 1e3))
-        self.joint_states_topic = declare(self, 'joint_states_topic', '/joint_states',
-                                          'Topic of the wheel joint states.')
-        imu_topic = declare(self, 'imu_topic', 'imu', 'Topic of the body IMU.')
-        self.imu_frame_id = declare(self, 'imu_frame_id', 'imu_link', 'frame_id of imu.')
-
-        if self.mode not in MODES:
-            raise ValueError(f"parameter 'mode' must be one of {MODES}, got {self.mode!r}")
+        params = declare_parameters(self, PARAMETERS)
+        self.mode = params['mode']
+        self.exit_at_end = params['exit_at_end']
+        self.command_timeout = params['command_timeout']
+        self.wait_for_monitor = params['wait_for_monitor']
+        self.wait_for_graph = params['wait_for_graph']
+        self.wheel_joints = list(params['wheel_joints'])
+        signs = list(params['wheel_axis_signs'])
+        command_joints = list(params['command_joints'])
+        self.effort_controller = params['effort_controller']
+        self.joint_states_topic = params['joint_states_topic']
+        imu_topic = params['imu_topic']
+        self.imu_frame_id = params['imu_frame_id']
         left, right = topics.wheel_order(self.wheel_joints)
-        if len(signs) != 2 or any(s not in (1.0, -1.0) for s in signs):
+        if any(s not in (1.0, -1.0) for s in signs):
             raise ConfigError(f'wheel_axis_signs must be two of +1.0 / -1.0, got {signs!r}')
-        command_joints = self.wheel_joints if command_joints in ([], ['']) else command_joints
         if sorted(command_joints) != sorted(self.wheel_joints):
             raise ConfigError(f'command_joints {command_joints!r} must be the wheel_joints '
                               f'{self.wheel_joints!r} in some order')
         # MuJoCo actuator order is (left, right); the command data is in command_joints order.
         names = (self.wheel_joints[left], self.wheel_joints[right])
         self._command_slots = (command_joints.index(names[0]), command_joints.index(names[1]))
-        self.scenario = scenario_from_parameters(scenario_name, duration=duration,
-                                                 control_rate=rate)
-        sc = self.scenario
-        state = list(initial_state) if initial_state else list(sc.initial_state)
-        if len(state) != 6 or not all(math.isfinite(v) for v in state):
-            raise ConfigError(f'initial_state must be 6 finite numbers, got {state!r}')
-        if math.isfinite(initial_lean):
-            state[1] = float(initial_lean)
-        self.slope = (slope_from_flat(sc.slope.initial, list(slope_changes)) if slope_changes
-                      else sc.slope)
+        self.scenario = sc = params.scenario
+        state = list(sc.initial_state)
+        self.slope = sc.slope
         config = MujocoConfig(
-            timestep=timestep or sc.plant_step,
-            friction=friction,
+            timestep=sc.plant_step,
+            friction=params['friction'],
             axis_signs=(signs[left], signs[right]),
             wheel_joints=names,
-            effort_limit=effort_limit,
+            effort_limit=params['actuator.torque_limit'],  # unset: the controller's limit
         )
         self.robot = MujocoRobot(sc.true_robot, config)
         self.robot.reset(state, self.slope(0.0))

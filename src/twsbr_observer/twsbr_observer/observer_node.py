@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState
 
 from twsbr_common import topics
 from twsbr_common.health import MAX_STAMP_JUMP_S, OK, WARN, NodeHealth, create_reset_service
-from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -69,37 +69,24 @@ SILENCE_WARN_S = 1.0
 #: Most measurements waiting for their command, and commands kept for pairing (lockstep).
 MAX_BUFFERED = 200
 
+#: The tunables this node uses (twsbr_core.tunables): its ROS parameters. ``rate`` sizes the
+#: dropout monitor (a gap is more than 1.5 periods), so it must be the simulator's rate.
+PARAMETERS = (
+    'scenario', 'rate', 'control.model', 'control.law', 'observer.theta', 'observer.p0',
+    'observer.output_gain', 'observer.max_substep', 'observer.initial_estimate',
+    'observer.initial_alpha', 'observer.start_at_measurement', 'command_wait_timeout',
+    'diagnostics_period', 'clock_from_stamps',
+)
+
 
 class ObserverNode(Node):
     """Adaptive observer node (see the module docstring for the topics)."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('twsbr_observer', **kwargs)
-        scenario_name = declare_scenario(self)
-        changes = {
-            'theta': declare(self, 'theta', 0.0, 'High-gain parameter theta [1/s] '
-                             '(0 = scenario).', float_range=positive_range()),
-            'p0': declare(self, 'p0', 0.0, 'Initial adaptation gain P(0) (0 = scenario).',
-                          float_range=positive_range()),
-            'output_gain': declare(self, 'output_gain', 0.0, 'K = output_gain * I3 of (7) '
-                                   '(0 = scenario).', float_range=positive_range()),
-            'max_substep': declare(self, 'max_substep', 0.0, 'Longest RK4 substep [s] between '
-                                   'measurements (0 = scenario).', float_range=positive_range()),
-        }
-        model = declare(self, 'model', '',
-                        "Internal model: physical | paper ('' = scenario).")
-        law = declare(self, 'law', '',
-                      "Control law the estimate serves: coupled | paper use observer (7), lqr "
-                      "the baseline's linear observer without slope estimate ('' = scenario).")
-        self.command_wait_timeout = declare(
-            self, 'command_wait_timeout', 5.0,
-            'Lockstep: longest wait [s, wall clock] of a measurement for the control_effort '
-            'of the previous sample before the latest one is used (0 = never wait).',
-            float_range=(0.0, 3600.0),
-        )
-        self.scenario = scenario_from_parameters(
-            scenario_name, observer=changes, control_model=model, law=law
-        )
+        params = declare_parameters(self, PARAMETERS)
+        self.scenario = params.scenario
+        self.command_wait_timeout = params['command_wait_timeout']
         self.observer = build_observer(self.scenario)
         self.wait_for_command = use_sim_time(self) and self.command_wait_timeout > 0
         self._stamp_clock = declare_clock_from_stamps(self)

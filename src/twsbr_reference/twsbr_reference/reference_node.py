@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from twsbr_common import topics
 from twsbr_common.health import MAX_STAMP_JUMP_S, NodeHealth, create_reset_service
-from twsbr_common.params import declare, declare_scenario, scenario_from_parameters
+from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -35,23 +35,19 @@ from twsbr_core.loop import build_reference
 from twsbr_core.safety import SLOPE_LIMIT, RejectedInput, VectorCheck
 from twsbr_core.timebase import time_from_ns
 
+#: The tunables this node uses (twsbr_core.tunables): its ROS parameters.
+PARAMETERS = (
+    'scenario', 'control.model', 'control.psi_reference', 'reference.alpha_limit',
+    'diagnostics_period', 'clock_from_stamps',
+)
+
 
 class ReferenceNode(Node):
     """Reference generator node (see the module docstring for the topics)."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('twsbr_reference', **kwargs)
-        scenario_name = declare_scenario(self)
-        model = declare(self, 'model', '',
-                        "Internal model for psi_ref: physical | paper ('' = scenario).")
-        psi_mode = declare(self, 'psi_reference_mode', '',
-                           "psi_ref from alpha-hat: exact | paper (eq. 18) ('' = scenario).")
-        alpha_limit = declare(self, 'alpha_limit', 0.0,
-                              '|alpha-hat| clamp used for psi_ref [rad] (0 = scenario bound).',
-                              float_range=(0.0, 1.5))
-        self.scenario = scenario_from_parameters(
-            scenario_name, control_model=model, psi_reference=psi_mode, alpha_limit=alpha_limit
-        )
+        self.scenario = declare_parameters(self, PARAMETERS).scenario
         self.reference = build_reference(self.scenario)
         self._stamp_clock = declare_clock_from_stamps(self)
         self._msg = JointTrajectory(joint_names=list(topics.COORDINATES))

@@ -29,7 +29,7 @@ with a pitch one sample old, uncorrected, puts R psi' T of error into x and a sa
 into psi, which was enough to make the MuJoCo robot fall in real time. Default: exact with
 ``use_sim_time``, latest otherwise.
 
-Safety (wall time only): with no ``wheel_effort_commands`` for ``command_timeout`` seconds the
+Safety (wall time only): with no ``wheel_effort_commands`` for ``hold_timeout`` seconds the
 adapter commands zero efforts once per outage (an effort controller holds its last command
 forever). Every command is forwarded one-to-one (an invalid one as zeros), so lockstep
 drivers can pair commands with samples by count. A command that is malformed, non-finite or
@@ -52,15 +52,21 @@ from std_msgs.msg import Float64MultiArray
 
 from twsbr_common import topics
 from twsbr_common.health import OK, WARN, NodeHealth, TorqueClamp
-from twsbr_common.params import declare
+from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import DATA_QOS, run_node, stamp_ns, use_sim_time
 from twsbr_core.params import ConfigError
 from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck
 
 from .kinematics import Odometry, WheelGeometry, joint_indices
 
-PAIRINGS = ('exact', 'latest')
-SENSOR_QOS_CHOICES = ('reliable', 'best_effort')
+#: The tunables this node uses (twsbr_core.tunables): its ROS parameters. ``robot.R`` and
+#: ``robot.D`` unset: Table 1's (the adapter has no scenario).
+PARAMETERS = (
+    'wheel_joints', 'wheel_axis_signs', 'command_joints', 'effort_controller',
+    'joint_states_topic', 'imu_topic', 'robot.R', 'robot.D', 'x_initial', 'delta_initial',
+    'zero_at_start', 'pitch_offset', 'pairing', 'max_imu_age', 'hold_timeout',
+    'actuator.torque_limit', 'sensor_qos', 'diagnostics_period',
+)
 #: Period [s] of the steady-clock command watchdog.
 WATCHDOG_PERIOD_S = 0.05
 #: Unpaired exact-pairing messages kept (older stamps are dropped).
@@ -72,89 +78,34 @@ class AdapterNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('twsbr_ros2_control_adapter', **kwargs)
-        self.wheel_joints = list(declare(
-            self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
-            'Wheel joint names, in the order of wheel_effort_commands data (one name with '
-            'left, one with right); looked up by name in /joint_states.',
-        ))
-        signs = list(declare(
-            self, 'wheel_axis_signs', [1.0, 1.0],
-            'Per wheel_joints entry: +1 if the joint axis points along the body +y (left), '
-            'i.e. a positive angle rolls the wheel forward; -1 if it points along -y.',
-        ))
-        command_joints = list(declare(
-            self, 'command_joints', [''],
-            'Joint order of /<effort_controller>/commands data (the controller\'s `joints`; '
-            "[''] = wheel_joints).",
-        ))
-        self.effort_controller = declare(
-            self, 'effort_controller', 'effort_controller',
-            'Name of the ros2_control effort controller: publishes /<name>/commands.',
-        )
-        joint_states_topic = declare(self, 'joint_states_topic', '/joint_states',
-                                     'JointState topic of the wheel encoders.')
-        imu_topic = declare(self, 'imu_topic', 'imu', 'sensor_msgs/Imu topic of the body IMU.')
-        radius = declare(self, 'wheel_radius', 0.106, 'Wheel radius R [m].',
-                         float_range=(1e-6, 10.0))
-        track = declare(self, 'wheel_separation', 0.438, 'Track D between the wheels [m].',
-                        float_range=(1e-6, 100.0))
-        x_initial = declare(self, 'x_initial', 0.0, 'x [m] reported at the first sample.',
-                            float_range=(-1e6, 1e6))
-        delta_initial = declare(self, 'delta_initial', 0.0,
-                                'delta [rad] reported at the first sample.',
-                                float_range=(-1e6, 1e6))
-        zero_at_start = declare(
-            self, 'zero_at_start', True,
-            'true: offsets make the first sample read (x_initial, delta_initial); false: '
-            'x = R mean(phi) + x_initial (encoders referenced to a known pose).',
-        )
-        pitch_offset = declare(self, 'pitch_offset', 0.0,
-                               'Added to the IMU pitch [rad] (mounting / COM calibration).',
-                               float_range=(-1.5, 1.5))
-        pairing = declare(self, 'pairing', '',
-                          "joint_states/imu pairing: exact | latest ('' = exact with "
-                          'use_sim_time, latest otherwise).')
-        self.max_imu_age = declare(self, 'max_imu_age', 0.05,
-                                   'latest pairing: largest |joint_states - imu| stamp '
-                                   'difference [s].', float_range=(0.0, 10.0))
-        self.command_timeout = declare(
-            self, 'command_timeout', 0.5,
-            'Wall time only: command zero efforts after this long without '
-            'wheel_effort_commands [s] (0 = never).', float_range=(0.0, 3600.0),
-        )
-        self.torque_limit = declare(
-            self, 'torque_limit', 100.0,
-            'Per-wheel |C_L|, |C_R| limit [N m]: a command over it is clamped (and counted) '
-            '(0 = no limit).', float_range=(0.0, EFFORT_LIMIT),
-        )
-        sensor_qos = declare(self, 'sensor_qos', 'reliable',
-                             'QoS reliability of the joint_states / imu subscriptions: reliable '
-                             '(lockstep: nothing dropped) | best_effort (matches any publisher).')
-
+        params = declare_parameters(self, PARAMETERS)
+        self.wheel_joints = list(params['wheel_joints'])
+        signs = list(params['wheel_axis_signs'])
+        self.command_joints = list(params['command_joints'])
+        self.effort_controller = params['effort_controller']
+        self.pairing = params['pairing'] or ('exact' if use_sim_time(self) else 'latest')
+        self.max_imu_age = params['max_imu_age']
+        self.hold_timeout = params['hold_timeout']
+        self.torque_limit = params['actuator.torque_limit']  # unset: control.torque_limit
+        sensor_qos = params['sensor_qos']
         self._left, self._right = topics.wheel_order(self.wheel_joints)
-        if len(signs) != 2 or any(s not in (1.0, -1.0) for s in signs):
+        if any(s not in (1.0, -1.0) for s in signs):
             raise ConfigError(f'wheel_axis_signs must be two of +1.0 / -1.0, got {signs!r}')
-        self.command_joints = self.wheel_joints if command_joints in ([], ['']) else command_joints
         if sorted(self.command_joints) != sorted(self.wheel_joints):
             raise ConfigError(
                 f'command_joints {self.command_joints!r} must be the wheel_joints '
                 f'{self.wheel_joints!r} in some order'
             )
-        self.pairing = pairing or ('exact' if use_sim_time(self) else 'latest')
-        if self.pairing not in PAIRINGS:
-            raise ConfigError(f'pairing must be one of {PAIRINGS}, got {pairing!r}')
-        if sensor_qos not in SENSOR_QOS_CHOICES:
-            raise ConfigError(f'sensor_qos must be one of {SENSOR_QOS_CHOICES}, got {sensor_qos!r}')
         if not self.effort_controller or '/' in self.effort_controller:
             raise ConfigError(
                 f'effort_controller must be a plain name, got {self.effort_controller!r}'
             )
         self.geometry = WheelGeometry(
-            radius, track, signs[self._left], signs[self._right]
+            params['robot.R'], params['robot.D'], signs[self._left], signs[self._right]
         )
         self.odometry = Odometry(
-            self.geometry, x_initial=x_initial, delta_initial=delta_initial,
-            zero_at_start=zero_at_start, pitch_offset=pitch_offset,
+            self.geometry, x_initial=params['x_initial'], delta_initial=params['delta_initial'],
+            zero_at_start=params['zero_at_start'], pitch_offset=params['pitch_offset'],
         )
         # Joint efforts: name -> sign, and the position of each in the command array.
         self._command_slots = [self.command_joints.index(self.wheel_joints[i])
@@ -174,8 +125,10 @@ class AdapterNode(Node):
         qos = DATA_QOS if sensor_qos == 'reliable' else QoSProfile(
             depth=DATA_QOS.depth, reliability=ReliabilityPolicy.BEST_EFFORT
         )
-        self.create_subscription(JointState, joint_states_topic, self._on_joint_states, qos)
-        self.create_subscription(Imu, imu_topic, self._on_imu, qos)
+        self.create_subscription(
+            JointState, params['joint_states_topic'], self._on_joint_states, qos
+        )
+        self.create_subscription(Imu, params['imu_topic'], self._on_imu, qos)
         self.create_subscription(Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS,
                                  self._on_wheel_command, DATA_QOS)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -186,11 +139,12 @@ class AdapterNode(Node):
         self.measurements_rejected = 0  # joint_states / imu pairs that gave no measurement
         self._last_command_wall: float | None = None
         self._zeroed = False
-        if not use_sim_time(self) and self.command_timeout > 0:
+        if not use_sim_time(self) and self.hold_timeout > 0:
             self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
         self.get_logger().info(
             f'wheels {self._state_names} (signs {self.geometry.left_sign:+g}, '
-            f'{self.geometry.right_sign:+g}), R = {radius:g} m, D = {track:g} m, '
+            f'{self.geometry.right_sign:+g}), R = {self.geometry.radius:g} m, '
+            f'D = {self.geometry.track:g} m, '
             f'{self.pairing} pairing -> {self.commands_topic} {self.command_joints}'
         )
 
@@ -309,15 +263,15 @@ class AdapterNode(Node):
             'zeroed_by_timeout': self._zeroed,
         }
         if self._zeroed:
-            return WARN, f'no command for > {self.command_timeout:g} s: zero effort', values
+            return WARN, f'no command for > {self.hold_timeout:g} s: zero effort', values
         return OK, '', values
 
     def _on_watchdog(self) -> None:
         last = self._last_command_wall
-        if last is None or self._zeroed or time.monotonic() - last < self.command_timeout:
+        if last is None or self._zeroed or time.monotonic() - last < self.hold_timeout:
             return
         self.get_logger().warning(
-            f'no wheel_effort_commands for {self.command_timeout:g} s; commanding zero effort',
+            f'no wheel_effort_commands for {self.hold_timeout:g} s; commanding zero effort',
             throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
         )
         self._publish_efforts(0.0, 0.0)

@@ -3,7 +3,7 @@
 Modes (parameter ``mode``):
 
 ``lockstep`` (deterministic, as fast as the CPU allows)
-    For each control sample k at t_k = k T (T = 1 / rate_hz, integer nanoseconds): publish
+    For each control sample k at t_k = k T (T = 1 / rate, integer nanoseconds): publish
     ``/clock`` = t_k, ``measured_positions``, then ``ground_truth/state`` and
     ``ground_truth/slope`` (all stamped t_k); wait for ``control_effort`` stamped t_k, take
     its wheel torques (C_L, C_R) [N m], integrate the plant over [t_k, t_{k+1}] and go on
@@ -44,7 +44,7 @@ from std_msgs.msg import Empty, Float64MultiArray
 
 from twsbr_common import topics
 from twsbr_common.health import ERROR, OK, WARN, NodeHealth, TorqueClamp
-from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
+from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import (
     CLOCK_QOS,
     DATA_QOS,
@@ -58,7 +58,12 @@ from twsbr_core.loop import FALL_PITCH, build_plant
 from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck, Watchdog
 from twsbr_core.timebase import period_ns, time_from_ns
 
-MODES = ('lockstep', 'realtime')
+#: The tunables this node uses (twsbr_core.tunables): its ROS parameters.
+PARAMETERS = (
+    'scenario', 'mode', 'rate', 'duration', 'plant.model', 'plant.step', 'noise.power',
+    'noise.seed', 'actuator.torque_limit', 'exit_at_end', 'command_timeout', 'hold_timeout',
+    'wait_for_graph', 'wait_for_monitor', 'wheel_joints', 'diagnostics_period',
+)
 #: Seconds the graph must stay connected before step 0 is published (lets the matching of
 #: every publisher/subscriber pair finish, which the graph counts do not guarantee).
 BARRIER_GRACE_S = 0.5
@@ -76,74 +81,17 @@ class SimNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('twsbr_sim', **kwargs)
-        scenario_name = declare_scenario(self)
-        self.mode = declare(
-            self, 'mode', 'lockstep', 'Timing: lockstep (driven by the commands, /clock) '
-            'or realtime (wall-clock timer at rate_hz, zero-order hold).',
-            constraints='lockstep | realtime',
-        )
-        rate = declare(self, 'rate_hz', 0.0, 'Control/sample rate [Hz] (0 = scenario).',
-                       float_range=positive_range())
-        plant_model = declare(self, 'plant_model', '',
-                              "Model of the simulated robot: physical | paper ('' = scenario).")
-        plant_step = declare(self, 'plant_step', 0.0,
-                             'Plant RK4 step [s] (0 = scenario).', float_range=positive_range())
-        noise_power = declare(
-            self, 'noise_power', -1.0,
-            'Measurement noise power [SI^2 s] on x, psi, delta (< 0 = scenario, 0 = none).',
-            float_range=(-1.0, 1.0e3),
-        )
-        seed = declare(self, 'seed', -1, 'Noise RNG seed (< 0 = scenario).',
-                       int_range=(-1, 2**31 - 1))
-        duration = declare(self, 'duration', 0.0, 'Run length [s] (0 = scenario).',
-                           float_range=positive_range())
-        self.exit_at_end = declare(
-            self, 'exit_at_end', True,
-            'Exit (status 0) at the end of the run or on a fall; false: keep spinning.',
-        )
-        self.command_timeout = declare(
-            self, 'command_timeout', 1.0,
-            'Lockstep: republish the current sample when no command came for this long '
-            '[s, wall clock].', float_range=(0.01, 3600.0),
-        )
-        self.wait_for_monitor = declare(
-            self, 'wait_for_monitor', False,
-            'Lockstep: also wait for a subscriber of ground_truth/state (a recorder) before '
-            'step 0, and count it on every topic of the start-up barrier.',
-        )
-        self.wait_for_graph = declare(
-            self, 'wait_for_graph', True,
-            'Wait before step 0 until observer, reference and controller are connected '
-            '(false: start at once, e.g. to run the simulator alone).',
-        )
-        wheel_joints = declare(
-            self, 'wheel_joints', list(topics.DEFAULT_WHEEL_JOINTS),
-            'Realtime: joint order of wheel_effort_commands data (names with left / right).',
-        )
-        torque_limit = declare(
-            self, 'torque_limit', 0.0,
-            'Per-wheel |C_L|, |C_R| limit [N m] of the actuators: a command over it is clamped '
-            '(and counted) (0 = scenario controller limit).', float_range=positive_range(),
-        )
-        self.hold_timeout = declare(
-            self, 'hold_timeout', 0.2,
-            'Realtime: zero torque when no valid wheel_effort_commands came for this long '
-            '[s, wall clock] (0 = hold the last command forever).', float_range=(0.0, 3600.0),
-        )
-        if self.mode not in MODES:
-            raise ValueError(f"parameter 'mode' must be one of {MODES}, got {self.mode!r}")
-        self._left_index, self._right_index = topics.wheel_order(wheel_joints)
-        self.scenario = scenario_from_parameters(
-            scenario_name,
-            duration=duration,
-            control_rate=rate,
-            plant_model=plant_model,
-            plant_step=plant_step,
-            noise_power=noise_power,
-            noise_seed=seed,
-        )
+        params = declare_parameters(self, PARAMETERS)
+        self.mode = params['mode']
+        self.exit_at_end = params['exit_at_end']
+        self.command_timeout = params['command_timeout']
+        self.wait_for_monitor = params['wait_for_monitor']
+        self.wait_for_graph = params['wait_for_graph']
+        self.hold_timeout = params['hold_timeout']
+        self._left_index, self._right_index = topics.wheel_order(params['wheel_joints'])
+        self.scenario = params.scenario
         self.plant = build_plant(self.scenario)
-        self.torque_limit = torque_limit or self.scenario.controller.torque_limit
+        self.torque_limit = params['actuator.torque_limit']  # unset: the controller's limit
         self.health = NodeHealth(self, self._status)
         self._limited = TorqueClamp(self, self.torque_limit)
         self.max_applied = 0.0  # largest |C_L|, |C_R| [N m] the plant was integrated with
