@@ -12,7 +12,13 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from twsbr_common.executors import EXECUTOR_ENV, default_ros_env, make_executor
+from twsbr_common.executors import (
+    EXECUTOR_ENV,
+    check_environment,
+    default_ros_env,
+    make_executor,
+)
+from twsbr_core.params import ConfigError
 
 pytestmark = pytest.mark.ros
 
@@ -84,3 +90,26 @@ def test_executor_from_environment(context: Context, monkeypatch: pytest.MonkeyP
     monkeypatch.setenv(EXECUTOR_ENV, 'multi')
     with pytest.raises(ValueError, match=EXECUTOR_ENV):
         make_executor(context)
+
+
+@pytest.mark.parametrize(
+    ("env", "message"),
+    [
+        ({"TWSBR_EXECUTOR": "multi"},
+         "TWSBR_EXECUTOR must be one of ('events', 'single'), got 'multi'"),
+        ({"ROS_DOMAIN_ID": "500"}, "ROS_DOMAIN_ID must be an integer in [0, 232], got '500'"),
+        ({"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID must be an integer in [0, 232], got 'abc'"),
+        ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "bogus"},
+         "ROS_AUTOMATIC_DISCOVERY_RANGE must be one of"),
+    ],
+)
+def test_bad_environment_values_are_refused(env: dict[str, str], message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        check_environment(env)
+    assert message in str(info.value)
+
+
+def test_good_environment_values_pass() -> None:
+    check_environment({})
+    check_environment({"TWSBR_EXECUTOR": "single", "ROS_DOMAIN_ID": "232",
+                       "ROS_AUTOMATIC_DISCOVERY_RANGE": "subnet"})

@@ -32,8 +32,8 @@ While latched, every control sample gets zero torque (in lockstep that still adv
 simulator) and on wall time zero is re-sent every 50 ms during an outage. Only
 ``~/reset`` (``std_srvs/Trigger``) clears it; it refuses while the last estimate says the
 robot is down, and the stale checks re-arm with the next control sample. The per-wheel
-``torque_limit`` is applied to every command (and a non-finite torque becomes a fault and
-zero). Status on ``/diagnostics``.
+``control.torque_limit`` is applied to every command (and a non-finite torque becomes a fault
+and zero). Status on ``/diagnostics``.
 """
 
 from __future__ import annotations

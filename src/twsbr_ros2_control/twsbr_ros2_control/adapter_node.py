@@ -34,7 +34,7 @@ adapter commands zero efforts once per outage (an effort controller holds its la
 forever). Every command is forwarded one-to-one (an invalid one as zeros), so lockstep
 drivers can pair commands with samples by count. A command that is malformed, non-finite or
 absurd (> 1e4 N m) is rejected (counted by reason, forwarded as zeros); one over
-``torque_limit`` is clamped to it (counted). Status, with the rejected measurements, on
+``actuator.torque_limit`` is clamped to it (counted). Status, with the rejected measurements, on
 ``/diagnostics``.
 """
 

@@ -21,9 +21,10 @@ Modes (parameter ``mode``):
     (seconds since the start of the run).
 
 Safety: a command that is malformed (length, names), non-finite or absurd (> 1e4 N m) is
-rejected and counted; one over ``torque_limit`` (per wheel) is clamped to it and counted. In
-real time, with no valid command for ``hold_timeout`` wall seconds the held torque becomes zero
-(a dead controller must not leave the last torque on). Status on ``/diagnostics``.
+rejected and counted; one over ``actuator.torque_limit`` (per wheel; unset: the controller's
+``control.torque_limit``) is clamped to it and counted. In real time, with no valid command
+for ``hold_timeout`` wall seconds the held torque becomes zero (a dead controller must not
+leave the last torque on). Status on ``/diagnostics``.
 
 The run ends at the scenario duration or when |psi| exceeds
 :data:`twsbr_core.loop.FALL_PITCH` (a fall is logged; the exit status is 0 either way).
