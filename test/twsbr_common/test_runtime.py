@@ -76,3 +76,34 @@ def test_wall_time_nodes_are_unchanged(context: Context) -> None:
         assert not node._stamp_clock.active
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize(
+    ('program', 'argv', 'env', 'message'),
+    [
+        ('twsbr_tools.echo', ['measured_positions', '--ros-args', '--params-file', 'nope.yaml'],
+         {}, 'twsbr-echo: error: cannot read params file nope.yaml: No such file or directory'),
+        ('twsbr_tools.record', ['-o', '{tmp}/bag'], {'ROS_DOMAIN_ID': '500'},
+         "twsbr-record: error: ROS_DOMAIN_ID must be an integer in [0, 232], got '500'"),
+        ('twsbr_bringup.reset', [], {'TWSBR_EXECUTOR': 'multi'},
+         "twsbr-reset: error: TWSBR_EXECUTOR must be one of ('events', 'single'), got 'multi'"),
+        ('twsbr_observer.observer_node', ['x', '--ros-args', '--params-file', '{tmp}/bad.yaml'],
+         {}, 'bad.yaml is not valid YAML'),
+        ('twsbr_sim.sim_node', ['x'], {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'everywhere'},
+         "twsbr_sim: error: ROS_AUTOMATIC_DISCOVERY_RANGE must be one of"),
+    ],
+)
+def test_programs_refuse_a_bad_start_in_one_line(
+    program: str, argv: list[str], env: dict[str, str], message: str, tmp_path,  # noqa: ANN001
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import importlib
+
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
+    (tmp_path / 'bad.yaml').write_text('a: [\n')
+    main = importlib.import_module(program).main
+    assert main([a.format(tmp=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and message in err, err
+    assert not (tmp_path / 'bag').exists()

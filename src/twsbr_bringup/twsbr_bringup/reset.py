@@ -26,8 +26,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from twsbr_common.executors import check_environment
-from twsbr_core.params import ConfigError
+from twsbr_common.runtime import startup_error
 
 #: Nodes reset by default, in this order.
 DEFAULT_NODES = ("twsbr_observer", "twsbr_reference", "twsbr_controller")
@@ -74,10 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds per service")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    try:
-        check_environment()
-    except ConfigError as exc:
-        print(f"twsbr-reset: error: {exc}", file=sys.stderr)
+    problem = startup_error([])
+    if problem is not None:
+        print(f"twsbr-reset: error: {problem}", file=sys.stderr)
         return 2
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)

@@ -154,6 +154,18 @@ def check_params_files(argv: Sequence[str]) -> None:
                                   '{ros__parameters: ...}')
 
 
+def startup_error(argv: Sequence[str]) -> str | None:
+    """What stops a ROS program before ``rclpy.init``, as one line, or None: a bad
+    environment value (:func:`~twsbr_common.executors.check_environment`) or a params file
+    of ``argv`` that cannot be read (:func:`check_params_files`)."""
+    try:
+        check_environment()
+        check_params_files(argv)
+    except ConfigError as exc:
+        return one_line(exc)
+    return None
+
+
 def spin_until(
     executor: Executor, done: Future, context: Context, stop: Callable[[], bool] | None = None
 ) -> None:
@@ -177,12 +189,14 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
     hits a shut-down context) and give 0.
     """
     args = list(argv) if argv is not None else sys.argv
-    try:
-        check_environment()
-        check_params_files(args)
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except (ConfigError, RCLError) as exc:
-        print(f'{logger_name}: error: {one_line(exc)}', file=sys.stderr)
+    problem = startup_error(args)
+    if problem is None:
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except RCLError as exc:
+            problem = one_line(exc)
+    if problem is not None:
+        print(f'{logger_name}: error: {problem}', file=sys.stderr)
         return EXIT_CONFIG_ERROR
     signals: list[int] = []
     previous = {

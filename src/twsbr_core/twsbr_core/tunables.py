@@ -133,8 +133,8 @@ class Tunable:
         field: scenario rows: the :class:`~twsbr_core.scenario.Scenario` attribute it feeds
             (``observer.theta`` = ``Scenario.observer.theta``; ``bounds.*`` is shared by the
             controller and the observer); '' for node-only rows.
-        fields: :data:`RECORDS` rows: the keys of each entry (their ``field`` is the
-            attribute of ``item_class``).
+        fields: :data:`RECORDS` rows: the keys of each entry (each a row of its own, named by
+            the key; its default is that of the ``item_class`` field of the same name).
         item: :data:`RECORDS` rows: builds one entry from its parsed keys.
         item_class: :data:`RECORDS` rows: the dataclass whose defaults the keys take.
         allow_empty: a :data:`STR` may be ''.
@@ -245,6 +245,8 @@ class Tunable:
         return value
 
     def _records(self, value: Any, where: str) -> tuple[Any, ...]:
+        if value is None:  # ``moves:`` written empty
+            return ()
         if not isinstance(value, list | tuple):
             raise ConfigError(f"'{where}' must be a list, got {value!r}")
         keys = {f.name: f for f in self.fields}

@@ -40,6 +40,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from twsbr_common.runtime import startup_error
+
 from . import fields, msgtypes
 
 PROG = 'twsbr-echo'
@@ -159,6 +161,10 @@ class Echo(Node):
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-echo``; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    problem = startup_error(argv)  # bad environment value, unreadable params file
+    if problem is not None:
+        print(f'{PROG}: error: {problem}', file=sys.stderr)
+        return EXIT_USAGE
     args = build_parser().parse_args(remove_ros_args([PROG, *argv])[1:])
     try:
         selection = fields.parse_fields(args.csv) if args.csv is not None else None

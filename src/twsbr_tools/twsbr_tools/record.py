@@ -55,6 +55,7 @@ from std_msgs.msg import Empty
 
 from twsbr_common import topics
 from twsbr_common.qos import LATCHED_QOS
+from twsbr_common.runtime import startup_error
 
 from . import msgtypes
 
@@ -356,6 +357,10 @@ def drain(executor: Any, node: Recorder, max_seconds: float = DRAIN_S) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-record``; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    problem = startup_error(argv)  # bad environment value, unreadable params file
+    if problem is not None:
+        print(f'{PROG}: error: {problem}', file=sys.stderr)
+        return EXIT_USAGE
     args = build_parser().parse_args(remove_ros_args([PROG, *argv])[1:])
     if args.scan_period <= 0:
         print(f'{PROG}: error: --scan-period must be > 0', file=sys.stderr)
