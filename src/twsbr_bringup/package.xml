@@ -16,9 +16,9 @@
   <exec_depend>twsbr_observer</exec_depend>
   <exec_depend>twsbr_offline</exec_depend>
   <exec_depend>twsbr_reference</exec_depend>
+  <exec_depend>twsbr_ros2_control</exec_depend>
   <exec_depend>twsbr_sim</exec_depend>
   <exec_depend>twsbr_tools</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -233,10 +233,10 @@ def node_executable(module: str, python: str = sys.executable) -> list[str]:
     """
     package, executable = module.split('.', 1)
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+        from ament_index_python.packages import get_package_prefix
 
         path = Path(get_package_prefix(package)) / 'lib' / package / executable
-    except (ImportError, PackageNotFoundError):
+    except (ImportError, LookupError, OSError):  # no ament index, or not in it
         path = None
     if path is not None and path.is_file() and os.access(path, os.X_OK):
         return [str(path)]
