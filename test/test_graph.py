@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from twsbr_core.metrics import SCENARIO_1_BOUNDS
 from twsbr_core.scenario import load_scenario
 from twsbr_core.simulation import COLUMNS, simulate
 
@@ -30,8 +31,9 @@ def test_lockstep_graph_matches_offline(ros_env: dict[str, str], tmp_path: Path)
     assert proc.returncode == 0, proc.stderr[-4000:]
     metrics = json.loads((out / 'metrics.json').read_text())
     assert metrics['fell'] is False
-    assert metrics['x_max_abs_error_m'] < 0.05
-    assert metrics['alpha_settle_s'] is not None and metrics['alpha_settle_s'] <= 2.0
+    assert metrics['x_max_abs_error_m'] < SCENARIO_1_BOUNDS.x_error_m
+    assert metrics['alpha_settle_s'] is not None
+    assert metrics['alpha_settle_s'] <= SCENARIO_1_BOUNDS.alpha_settle_s
 
     graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
     assert list(graph.dtype.names) == list(COLUMNS)

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from twsbr_core.metrics import result_metrics
+from twsbr_core.metrics import SCENARIO_1_BOUNDS, result_metrics, result_series, run_verdict
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario, scenario_from_mapping, shipped_scenarios
 from twsbr_core.simulation import simulate
@@ -28,12 +28,16 @@ def test_shipped_scenarios_load():
 @pytest.mark.parametrize("rate", [200.0, 1000.0])
 def test_default_law_and_observer_meet_scenario_1(plant, rate):
     scenario = load_scenario("paper_scenario_1").with_overrides(plant=plant, control_rate=rate)
-    metrics = result_metrics(simulate(scenario))
+    result = simulate(scenario)
+    metrics = result_metrics(result)
+    bounds = SCENARIO_1_BOUNDS
     assert not metrics["fell"]
-    assert metrics["x_max_abs_error_m"] < 0.05
+    assert metrics["x_max_abs_error_m"] < bounds.x_error_m
     # After the slope change, |alpha-hat - alpha| < 0.005 rad within 2 s and from then on.
-    assert metrics["alpha_settle_s"] is not None and metrics["alpha_settle_s"] < 2.0
-    assert metrics["alpha_final_abs_error_rad"] < 0.005
+    assert metrics["alpha_settle_s"] is not None
+    assert metrics["alpha_settle_s"] < bounds.alpha_settle_s
+    assert metrics["alpha_final_abs_error_rad"] < bounds.alpha_error_rad
+    assert run_verdict(result_series(result), metrics).passed is True  # the report's verdict
 
 
 @pytest.mark.parametrize("plant", ["physical", "paper"])

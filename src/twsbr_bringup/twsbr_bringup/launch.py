@@ -13,8 +13,9 @@ topic of the graph and assembles one row per sample stamp in the columns of
 (``wait_for_monitor``), so every sample is recorded. When the simulator exits (end of the
 scenario or a fall) the other nodes are stopped (SIGINT, then SIGTERM / SIGKILL after
 timeouts) and ``DIR/timeseries.csv``, ``DIR/metrics.json`` and ``DIR/figures/*.png`` are
-written with the offline simulator's writers (:mod:`twsbr_core.io`, :mod:`twsbr_core.figures`).
-SIGINT / SIGTERM to the launcher are forwarded.
+written with the offline simulator's writers (:mod:`twsbr_core.io`, :mod:`twsbr_core.figures`);
+the verdict line (:func:`twsbr_core.metrics.run_verdict`) goes to stderr. SIGINT / SIGTERM to
+the launcher are forwarded.
 
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
 a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
@@ -52,7 +53,7 @@ from twsbr_core.cli import scenario_block
 from twsbr_core.control import LAWS
 from twsbr_core.figures import write_figures
 from twsbr_core.io import write_json_atomic, write_timeseries_csv
-from twsbr_core.metrics import compute_metrics
+from twsbr_core.metrics import compute_metrics, run_verdict
 from twsbr_core.params import ConfigError
 from twsbr_core.simulation import COLUMNS
 from twsbr_core.timebase import time_from_ns
@@ -409,6 +410,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     metrics['steps_per_second'] = n / wall if wall else None
     write_json_atomic(out / 'metrics.json', metrics)
     print(json.dumps(metrics, indent=2))
+    print(f'twsbr-launch: {run_verdict(series, metrics).summary()}', file=sys.stderr)
     if not args.no_figures:
         try:
             write_figures(series, out / 'figures', title=scenario.name)

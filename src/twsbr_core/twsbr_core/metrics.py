@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -188,3 +189,320 @@ def final_mean_offset(
     mask = t >= t[-1] - window
     diff = np.asarray(ca, dtype=float)[mask] - np.asarray(cb, dtype=float)[mask]
     return float(abs(np.mean(diff))) if np.isfinite(diff).all() else None
+
+
+# --------------------------------------------------------------------------------------------
+# What each metric means, the bounds a run is held to, and the verdict of one run.
+@dataclass(frozen=True)
+class MetricInfo:
+    """One entry of ``metrics.json``: what it is, in which unit, from which columns.
+
+    Attributes:
+        key: the key in ``metrics.json``; nested entries joined by ``.`` (``velocity_rmse.x_dot``).
+        label: the quantity as a formula (``max |x - x_r| after 5 s``).
+        unit: SI unit (``m``, ``rad``, ``s``, ``m/s``, ``rad/s``, ``N m``), ``-`` if none.
+        meaning: one sentence for a reader who did not write the code.
+        needs: the columns of :data:`~twsbr_core.simulation.COLUMNS` it is computed from
+            (without them it is ``null``).
+    """
+
+    key: str
+    label: str
+    unit: str
+    meaning: str
+    needs: tuple[str, ...] = ()
+
+
+_T = f"{TRANSIENT_S:g} s"
+#: Every entry :func:`compute_metrics` returns, in its order (a test keeps the two in step).
+METRIC_INFO: tuple[MetricInfo, ...] = (
+    MetricInfo("fell", "fell", "-", f"|psi| exceeded {FALL_PITCH:g} rad (or became "
+               "non-finite): the robot fell (the simulators stop there)", ("psi",)),
+    MetricInfo("x_max_abs_error_m", f"max |x - x_r| after {_T}", "m",
+               "worst position tracking error once the start-up transient is over",
+               ("x", "x_r")),
+    MetricInfo("x_rms_error_m", f"rms(x - x_r) after {_T}", "m",
+               "typical position tracking error after the transient", ("x", "x_r")),
+    MetricInfo("psi_ref_max_abs_error_rad", f"max |psi - psi_ref| after {_T}", "rad",
+               "worst pitch error against the pitch reference (the slope equilibrium from "
+               "alpha-hat)", ("psi", "psi_ref")),
+    MetricInfo("delta_max_abs_error_rad", f"max |delta - delta_r| after {_T}", "rad",
+               "worst yaw tracking error after the transient", ("delta", "delta_r")),
+    MetricInfo("alpha_final_abs_error_rad", "final |alpha-hat - alpha|", "rad",
+               "slope estimation error at the end of the run", ("alpha", "alpha_hat")),
+    MetricInfo("alpha_settle_s", f"alpha-hat settle time (|error| < {ALPHA_TOLERANCE_RAD:g} rad)",
+               "s", "after the slope change that took longest: seconds until the slope "
+               "estimate stays within the tolerance to the end (null: never, or no change)",
+               ("alpha", "alpha_hat")),
+    MetricInfo("velocity_rmse.x_dot", f"rms(x'-hat - x') after {_T}", "m/s",
+               "observer error of the forward speed", ("x_dot", "x_dot_hat")),
+    MetricInfo("velocity_rmse.psi_dot", f"rms(psi'-hat - psi') after {_T}", "rad/s",
+               "observer error of the pitch rate", ("psi_dot", "psi_dot_hat")),
+    MetricInfo("velocity_rmse.delta_dot", f"rms(delta'-hat - delta') after {_T}", "rad/s",
+               "observer error of the yaw rate", ("delta_dot", "delta_dot_hat")),
+    MetricInfo("torque_max_abs_Nm.c_psi", "max |C_psi|", "N m",
+               "peak mean wheel torque (C_L + C_R) / 2, whole run", ("c_psi",)),
+    MetricInfo("torque_max_abs_Nm.c_delta", "max |C_delta|", "N m",
+               "peak half torque difference (C_R - C_L) / 2, whole run", ("c_delta",)),
+    MetricInfo("torque_max_abs_Nm.c_left", "max |C_L|", "N m",
+               "peak left wheel torque, whole run (at the limit: saturated)", ("c_left",)),
+    MetricInfo("torque_max_abs_Nm.c_right", "max |C_R|", "N m",
+               "peak right wheel torque, whole run (at the limit: saturated)", ("c_right",)),
+    MetricInfo("sim_seconds", "simulated time", "s", "time span of the series", ("t",)),
+    MetricInfo("wall_seconds", "wall-clock time", "s",
+               "how long the run took on this machine (null when not measured)"),
+)
+METRICS_BY_KEY: dict[str, MetricInfo] = {m.key: m for m in METRIC_INFO}
+#: The three errors a verdict states: position, pitch, slope estimate.
+HEADLINE_METRICS = ("x_max_abs_error_m", "psi_ref_max_abs_error_rad", "alpha_final_abs_error_rad")
+
+
+def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``metrics.json`` as one level, nested keys joined by ``.`` (the keys of METRIC_INFO)."""
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        if isinstance(value, Mapping):
+            out.update(flatten_metrics(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """What a run must achieve to pass (SI units).
+
+    Attributes:
+        name: how the report names them.
+        x_error_m: max |x - x_r| after :data:`TRANSIENT_S` must be below this [m].
+        alpha_error_rad: |alpha-hat - alpha| must be below this [rad] ...
+        alpha_settle_s: ... within this many seconds [s] of each slope change (its end), and
+            stay below to the end of the run. Without a slope change: after TRANSIENT_S.
+    """
+
+    name: str
+    x_error_m: float
+    alpha_error_rad: float
+    alpha_settle_s: float
+
+
+#: The bounds this project holds runs to: the paper's scenario-1 results (section 4) as the
+#: README states them: x error < 0.05 m after 5 s; |alpha-hat - alpha| < 0.005 rad within 2 s
+#: of a slope change and after. The tests, the report and the README use this one definition.
+SCENARIO_1_BOUNDS = Bounds("scenario-1 bounds", 0.05, ALPHA_TOLERANCE_RAD, 2.0)
+
+
+@dataclass(frozen=True)
+class BoundCheck:
+    """One bound applied to one run.
+
+    Attributes:
+        text: the bound as a sentence with its number and unit.
+        value: the measured quantity (None: not measurable from this series).
+        unit: unit of ``value``.
+        passed: True / False; None when not checked (``why`` says why).
+        why: empty, or why it was not checked (or, with a value of None, why it failed).
+        measured: ``value`` in words (``0.029 m``, ``settled in 0.275 s``).
+    """
+
+    text: str
+    value: float | None
+    unit: str
+    passed: bool | None
+    why: str = ""
+    measured: str = ""
+
+
+def _column(series: Mapping[str, np.ndarray], name: str) -> np.ndarray | None:
+    value = series.get(name)
+    if value is None:
+        return None
+    value = np.asarray(value, dtype=float)
+    return value if np.isfinite(value).any() else None
+
+
+def check_bounds(
+    series: Mapping[str, np.ndarray],
+    metrics: Mapping[str, Any],
+    bounds: Bounds = SCENARIO_1_BOUNDS,
+) -> tuple[BoundCheck, BoundCheck]:
+    """(position bound, slope-estimate bound) of one run.
+
+    ``metrics`` is :func:`compute_metrics` of ``series``; the slope bound is evaluated on the
+    series itself with ``bounds.alpha_error_rad`` (the same rule as ``alpha_settle_s``).
+    """
+    x_err = metrics.get("x_max_abs_error_m")
+    x_check = BoundCheck(
+        f"max |x - x_r| after {_T} < {bounds.x_error_m:g} m",
+        x_err,
+        "m",
+        None if x_err is None else bool(x_err < bounds.x_error_m),
+        "needs x and x_r after the transient" if x_err is None else "",
+        "" if x_err is None else f"{x_err:.3g} m",
+    )
+    t, alpha, alpha_hat = (_column(series, c) for c in ("t", "alpha", "alpha_hat"))
+    tol = bounds.alpha_error_rad
+    if t is None or alpha is None or alpha_hat is None:
+        return x_check, BoundCheck(
+            f"|alpha-hat - alpha| < {tol:g} rad", None, "rad", None,
+            "needs the true slope alpha and its estimate alpha-hat",
+        )
+    error = alpha_hat - alpha
+    changes = slope_settle_times(t, alpha)
+    if changes:
+        worst = max(settle_time(t, error, s, float(t[-1]) + 1e-9, tol) for s in changes)
+        text = (f"|alpha-hat - alpha| < {tol:g} rad within {bounds.alpha_settle_s:g} s of "
+                "each slope change, and after")
+        if math.isinf(worst):
+            return x_check, BoundCheck(text, None, "s", False, "never settled", "never settled")
+        return x_check, BoundCheck(text, worst, "s", worst <= bounds.alpha_settle_s, "",
+                                   f"settled in {worst:.3g} s")
+    late = t > TRANSIENT_S
+    text = f"|alpha-hat - alpha| < {tol:g} rad after {_T} (no slope change)"
+    if not late.any():
+        return x_check, BoundCheck(text, None, "rad", None, f"no samples after {_T}")
+    worst_err = float(np.nanmax(np.abs(error[late])))
+    return x_check, BoundCheck(text, worst_err, "rad", worst_err < tol, "",
+                               f"max {worst_err:.3g} rad")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Did it balance, how well, against which bounds.
+
+    Attributes:
+        fell: True / False; None when the series has no pitch at all.
+        fall_time_s: first time [s] |pitch| > FALL_PITCH (or non-finite); None if it balanced.
+        pitch_column: the column the fall was decided on (``psi``; ``y_psi``, the measured
+            pitch, when there is no ground truth).
+        errors: (MetricInfo, value) of :data:`HEADLINE_METRICS`; value None when unavailable.
+        checks: :func:`check_bounds`.
+        bounds: the bounds checked.
+        passed: True when it did not fall and every check passed; False when it fell or a
+            check failed; None when nothing failed but something could not be checked.
+    """
+
+    fell: bool | None
+    fall_time_s: float | None
+    pitch_column: str | None
+    errors: tuple[tuple[MetricInfo, float | None], ...]
+    checks: tuple[BoundCheck, ...]
+    bounds: Bounds
+    passed: bool | None
+
+    def headline(self) -> str:
+        """``balanced``, ``fell at t = 0.525 s`` or ``balance unknown (no pitch data)``."""
+        if self.fell is None:
+            return "balance unknown (no pitch data)"
+        if self.fell:
+            return "fell" if self.fall_time_s is None else f"fell at t = {self.fall_time_s:.3f} s"
+        return "balanced"
+
+    @property
+    def result(self) -> str:
+        """``PASS``, ``FAIL`` or ``NOT FULLY CHECKED`` (:attr:`passed`)."""
+        return {True: "PASS", False: "FAIL", None: "NOT FULLY CHECKED"}[self.passed]
+
+    def summary(self) -> str:
+        """The verdict as one line of text (terminal, report title)."""
+        head = self.headline()
+        if self.fell:
+            head = head.replace("fell", "FELL", 1)
+        errs = ", ".join(
+            f"{info.label} {'n/a' if v is None else f'{v:.3g} {info.unit}'}"
+            for info, v in self.errors
+        )
+        return f"{head}; {errs}; {self.bounds.name}: {self.result}"
+
+
+def run_verdict(
+    series: Mapping[str, np.ndarray],
+    metrics: Mapping[str, Any],
+    bounds: Bounds = SCENARIO_1_BOUNDS,
+) -> Verdict:
+    """The verdict of one run from its series and :func:`compute_metrics` of it."""
+    t = np.asarray(series["t"], dtype=float)
+    pitch_column = next((c for c in ("psi", "y_psi") if _column(series, c) is not None), None)
+    fell: bool | None = None
+    fall_time = None
+    if pitch_column is not None:
+        pitch = np.asarray(series[pitch_column], dtype=float)
+        down = np.nonzero(~(np.abs(pitch) <= FALL_PITCH))[0]  # NaN counts as down
+        if pitch_column == "y_psi":  # a missing measurement is not a fall
+            down = np.nonzero(np.abs(np.nan_to_num(pitch)) > FALL_PITCH)[0]
+        fell = bool(len(down)) or (pitch_column == "psi" and bool(metrics.get("fell")))
+        if len(down):
+            fall_time = float(t[down[0]])
+        elif fell:
+            fall_time = float(t[-1])  # the simulator stopped it without a sample past the limit
+    checks = check_bounds(series, metrics, bounds)
+    errors = tuple((METRICS_BY_KEY[k], metrics.get(k)) for k in HEADLINE_METRICS)
+    if fell:
+        passed: bool | None = False
+    elif any(c.passed is False for c in checks):
+        passed = False
+    elif fell is None or any(c.passed is None for c in checks):
+        passed = None
+    else:
+        passed = True
+    return Verdict(fell, fall_time, pitch_column, errors, checks, bounds, passed)
+
+
+# --------------------------------------------------------------------------------------------
+# The README's table of metrics and the bounds (generated from METRIC_INFO, checked by a test).
+METRICS_BEGIN, METRICS_END = "<!-- metrics:begin -->", "<!-- metrics:end -->"
+
+
+def metrics_markdown(bounds: Bounds = SCENARIO_1_BOUNDS) -> str:
+    """The README block between :data:`METRICS_BEGIN` and :data:`METRICS_END`."""
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    lines = [
+        METRICS_BEGIN,
+        "",
+        "_Generated from `twsbr_core.metrics.METRIC_INFO` "
+        "(`python -m twsbr_core.metrics --readme README.md`)._",
+        "",
+        "| key in metrics.json | quantity | unit | meaning |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| `{m.key}` | {cell(m.label)} | {m.unit} | {cell(m.meaning)} |"
+              for m in METRIC_INFO]
+    lines += [
+        "",
+        f"The {bounds.name} (`SCENARIO_1_BOUNDS`, the one definition the tests, the report "
+        f"and the launcher's verdict use): max |x - x_r| after {_T} < "
+        f"{bounds.x_error_m:g} m; |alpha-hat - alpha| < {bounds.alpha_error_rad:g} "
+        f"rad within {bounds.alpha_settle_s:g} s of each slope change and from then on "
+        f"(without a slope change: after {_T}); and no fall (|psi| > {FALL_PITCH:g} rad).",
+        "",
+        METRICS_END,
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m twsbr_core.metrics [--readme README.md]``: print or rewrite the block."""
+    import argparse
+    from pathlib import Path
+
+    parser = argparse.ArgumentParser(prog="python -m twsbr_core.metrics", description=main.__doc__)
+    parser.add_argument("--readme", type=Path, help="rewrite this README's metrics block")
+    args = parser.parse_args(argv)
+    block = metrics_markdown()
+    if args.readme is None:
+        print(block)
+        return 0
+    text = args.readme.read_text(encoding="utf-8")
+    if METRICS_BEGIN not in text or METRICS_END not in text:
+        print(f"{parser.prog}: error: {args.readme} has no {METRICS_BEGIN} ... {METRICS_END}")
+        return 2
+    head, rest = text.split(METRICS_BEGIN, 1)
+    args.readme.write_text(head + block + rest.split(METRICS_END, 1)[1], encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
