@@ -41,11 +41,12 @@ test: venv
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VPY) -m pytest -q test
 
 # Paper scenario 1 over the four-node graph in lockstep: metrics on stdout, then the report
-# (runs/demo/report/report.html with the figures and the metrics table).
+# (runs/demo/report/report.html: the verdict first, interactive plots beside the robot's
+# animation, the scenario and metrics tables, the figures; the verdict line also on stderr).
 demo: venv
 	$(VENV)/bin/twsbr-launch --scenario paper_scenario_1 --mode lockstep --out runs/demo
 	$(VENV)/bin/twsbr-report runs/demo --out runs/demo/report
-	@echo "report: runs/demo/report/report.html"
+	@echo "report: runs/demo/report/report.html (open it in a browser)"
 
 lint: venv
 	$(VENV)/bin/ruff check .

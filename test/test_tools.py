@@ -1,15 +1,14 @@
-"""twsbr_tools: twsbr-record (rosbag2 MCAP / sqlite3), twsbr-echo, twsbr-report.
+"""twsbr_tools: twsbr-record (rosbag2 MCAP / sqlite3), twsbr-echo, and a recorded run's report.
 
 The recorder tests publish from this process (an rclpy context in the test's own domain) on
 twsbr topics at 1 kHz into a ``twsbr-record`` subprocess, then read the bag back twice,
-independently: with rosbags and with mcap + mcap-ros2-support. The report tests write bags of
-a synthetic series directly (rosbags writer, rclpy serialization), so they need no DDS.
+independently: with rosbags and with mcap + mcap-ros2-support. twsbr-report's own tests (bags
+written directly from a synthetic series, no DDS) are in test/twsbr_tools/test_report.py.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import signal
 import subprocess
 import sys
@@ -26,21 +25,19 @@ import yaml
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from twsbr_bringup import topics
 from twsbr_bringup.runtime import CLOCK_QOS, DATA_QOS
-from twsbr_core.io import read_timeseries_csv, write_timeseries_csv
-from twsbr_core.metrics import compute_metrics
+from twsbr_core.io import read_timeseries_csv
+from twsbr_core.metrics import flatten_metrics
 from twsbr_core.simulation import COLUMNS
-from twsbr_core.timebase import NS_PER_S, time_from_ns
+from twsbr_core.timebase import NS_PER_S
 from twsbr_tools import fields, msgtypes, report
-from twsbr_tools.bag import SERIES_TOPICS
 
 #: Discovery + start-up budget of a subprocess (see test_infra.PUBSUB_TIMEOUT_S).
 START_TIMEOUT_S = 20.0
@@ -188,90 +185,6 @@ def summary_written(stderr: str) -> dict[str, int]:
         if len(parts) >= 4 and parts[0].startswith('/') and parts[-1].isdigit():
             out[parts[0]] = int(parts[-1])
     return out
-
-
-# Synthetic series and bags ------------------------------------------------------------
-def synthetic_series(seconds: float = 8.0, rate_hz: float = 200.0) -> dict[str, np.ndarray]:
-    """A smooth run with every column filled (s_2 NaN as with the coupled law)."""
-    step = round(NS_PER_S / rate_hz)
-    ns = np.arange(int(round(seconds * rate_hz)) + 1, dtype=np.int64) * step
-    t = np.array([time_from_ns(int(v)) for v in ns])
-    s: dict[str, np.ndarray] = {'t': t}
-    for i, name in enumerate(COLUMNS[1:], start=1):
-        s[name] = 0.01 * i * np.sin(0.3 * i * t) + 0.001 * i
-    s['alpha'] = np.where(t >= 6.0, 0.1, 0.0)
-    s['alpha_hat'] = s['alpha'] + 0.01 * np.exp(-4 * np.maximum(t - 6.0, 0)) * (t >= 6.0)
-    s['x_r'] = 0.1 * t
-    s['x'] = s['x_r'] + 0.02 * np.sin(t)
-    s['s_2'] = np.full_like(t, np.nan)
-    return s
-
-
-def series_messages(series: dict[str, np.ndarray], k: int) -> dict[str, Any]:
-    """The twsbr topic messages of row ``k`` (the inverse of the launcher's monitor)."""
-    v = {name: float(series[name][k]) for name in COLUMNS}
-    ns = round(v['t'] * NS_PER_S)
-
-    def js(position: list[float], velocity: list[float] = (), effort: list[float] = ()) -> Any:
-        msg = JointState(position=list(position), velocity=list(velocity), effort=list(effort))
-        _stamp(msg.header.stamp, ns)
-        return msg
-
-    ref = JointTrajectory(points=[JointTrajectoryPoint(
-        positions=[v['x_r'], v['psi_ref'], v['delta_r']],
-        velocities=[v['x_r_dot'], 0.0, v['delta_r_dot']],
-        accelerations=[v['x_r_ddot'], 0.0, v['delta_r_ddot']],
-    )])
-    _stamp(ref.header.stamp, ns)
-    return {
-        topics.GROUND_TRUTH_STATE: js([v['x'], v['psi'], v['delta']],
-                                      [v['x_dot'], v['psi_dot'], v['delta_dot']]),
-        topics.GROUND_TRUTH_SLOPE: js([v['alpha']]),
-        topics.MEASURED_POSITIONS: js([v['y_x'], v['y_psi'], v['y_delta']]),
-        topics.ESTIMATED_STATE: js([v['x_hat'], v['psi_hat'], v['delta_hat']],
-                                   [v['x_dot_hat'], v['psi_dot_hat'], v['delta_dot_hat']]),
-        topics.ESTIMATED_SLOPE: js([v['alpha_hat']], effort=[v['P']]),
-        topics.REFERENCE: ref,
-        topics.CONTROL_EFFORT: js([], effort=[v['c_psi'], v['c_delta'], v['c_left'],
-                                              v['c_right']]),
-        topics.SLIDING_VARIABLES: js([v['s_0'], v['s_1'], v['s_2']]),
-    }
-
-
-def write_series_bag(path: Path, series: dict[str, np.ndarray], *, ground_truth: bool = True,
-                     storage: str = 'mcap') -> Path:
-    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
-    writer = Writer(path, version=9, storage_plugin=plugin)
-    writer.open()
-    conns = {}
-    for rel, (type_name, _first, _extract) in SERIES_TOPICS.items():
-        if not ground_truth and rel in (topics.GROUND_TRUTH_STATE, topics.GROUND_TRUTH_SLOPE):
-            continue
-        msgdef, rihs01 = msgtypes.message_definition(type_name)
-        conns[rel] = writer.add_connection('/' + rel, type_name, msgdef=msgdef, rihs01=rihs01)
-    for k in range(len(series['t'])):
-        ts = round(series['t'][k] * NS_PER_S) + 1_700_000_000 * NS_PER_S
-        for rel, msg in series_messages(series, k).items():
-            if rel in conns:
-                writer.write(conns[rel], ts, serialize_message(msg))
-    writer.close()
-    return path
-
-
-def assert_metrics_equal(got: dict[str, Any], want: dict[str, Any]) -> None:
-    keys = [k for k in want if k != 'wall_seconds']
-    for key in keys:
-        a, b = got[key], want[key]
-        if isinstance(b, dict):
-            assert a.keys() == b.keys(), key
-            for sub in b:
-                assert (a[sub] is None) == (b[sub] is None), (key, sub)
-                if b[sub] is not None:
-                    assert math.isclose(a[sub], b[sub], rel_tol=1e-12, abs_tol=1e-15), (key, sub)
-        elif isinstance(b, float):
-            assert a is not None and math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15), key
-        else:
-            assert a == b, key
 
 
 # --------------------------------------------------------------------------------------
@@ -449,88 +362,6 @@ def test_field_paths() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# twsbr-report.
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_report_from_bag_matches_compute_metrics(tmp_path, storage) -> None:
-    series = synthetic_series()
-    bag = write_series_bag(tmp_path / 'bag', series, storage=storage)
-    out = tmp_path / 'report'
-    assert report.main([str(bag), '--out', str(out)]) == 0
-    want = compute_metrics(series)
-    assert want['x_max_abs_error_m'] is not None and want['alpha_settle_s'] is not None
-    got = json.loads((out / 'metrics.json').read_text())
-    assert_metrics_equal(got, want)
-    assert got['samples'] == len(series['t'])
-    back = read_timeseries_csv(out / 'timeseries.csv')
-    assert list(back) == list(COLUMNS)
-    for name in COLUMNS:
-        np.testing.assert_array_equal(back[name], series[name], err_msg=name)
-    pngs = sorted(p.name for p in (out / 'figures').glob('*.png'))
-    assert 'fig_x.png' in pngs and 'fig_alpha.png' in pngs and len(pngs) == 10
-    page = (out / 'report.html').read_text()
-    assert page.count('src="data:image/png;base64,') == len(pngs)
-    assert '/ground_truth/state' in page and 'x_max_abs_error_m' in page
-    assert 'Panels left out' not in page
-
-
-def test_report_without_ground_truth_skips_panels(tmp_path) -> None:
-    series = synthetic_series()
-    bag = write_series_bag(tmp_path / 'bag', series, ground_truth=False)
-    out = tmp_path / 'report'
-    assert report.main([str(bag), '--out', str(out)]) == 0
-    got = json.loads((out / 'metrics.json').read_text())
-    assert got['x_max_abs_error_m'] is None and got['velocity_rmse']['x_dot'] is None
-    assert got['alpha_final_abs_error_rad'] is None
-    assert got['torque_max_abs_Nm']['c_psi'] == compute_metrics(series)['torque_max_abs_Nm'][
-        'c_psi']
-    assert got['samples'] == len(series['t'])  # rows from the measurements
-    pngs = {p.stem for p in (out / 'figures').glob('*.png')}
-    assert {'fig_x', 'fig_psi', 'fig_torques'} <= pngs  # measured x / psi instead of truth
-    assert not {'fig_x_dot', 'fig_alpha'} & pngs
-    page = (out / 'report.html').read_text()
-    assert 'Panels left out' in page and 'fig_x_dot' in page
-    assert 'needs ground truth (ground_truth/state)' in page
-    assert 'ground_truth/slope' in page
-
-
-def test_report_from_run_dir(tmp_path) -> None:
-    series = synthetic_series()
-    run = tmp_path / 'run'
-    write_timeseries_csv(run / 'timeseries.csv', series)
-    (run / 'metrics.json').write_text(json.dumps({'scenario': 'synthetic', 'mode': 'offline'}))
-    out = tmp_path / 'report'
-    assert report.main([str(run), '--out', str(out)]) == 0
-    got = json.loads((out / 'metrics.json').read_text())
-    assert_metrics_equal(got, compute_metrics(series))
-    assert got['scenario'] == 'synthetic'
-    assert 'run directory' in (out / 'report.html').read_text()
-
-
-def test_report_truncated_bag_exit_2_nothing_written(tmp_path) -> None:
-    bag = write_series_bag(tmp_path / 'bag', synthetic_series(3.0))
-    mcap_file = bag / 'bag.mcap'
-    data = mcap_file.read_bytes()
-    mcap_file.write_bytes(data[: len(data) // 2])
-    out = tmp_path / 'report'
-    cmd = [str(Path(sys.executable).parent / 'twsbr-report'), str(bag), '--out', str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith('twsbr-report: error: cannot read bag')
-    assert 'truncated or corrupt' in lines[0]
-    assert not out.exists()
-    assert [p.name for p in tmp_path.iterdir() if p.name.startswith('.')] == []
-
-    out.mkdir()
-    (out / 'keep.txt').write_text('old')
-    assert report.main([str(mcap_file), '--out', str(out)]) == 2  # a bare, truncated .mcap
-    assert [p.name for p in out.iterdir()] == ['keep.txt']
-
-    (bag / 'metadata.yaml').unlink()  # a recording that was never closed
-    assert report.main([str(bag), '--out', str(out)]) == 2
-
-
-# --------------------------------------------------------------------------------------
 # A lockstep run of the four nodes, recorded by twsbr-record.
 LOCKSTEP_S = 6.0
 
@@ -589,10 +420,10 @@ def test_report_of_recorded_lockstep_run_matches_offline(ros_env, graph_factory,
     got = json.loads((out / 'metrics.json').read_text())
     assert got['samples'] == len(offline.data)  # every sample recorded
     assert got['fell'] is want['fell'] is False
-    for key, value in _flat(want).items():
+    for key, value in flatten_metrics(want).items():
         if key == 'wall_seconds':
             continue
-        other = _flat(got)[key]
+        other = flatten_metrics(got)[key]
         assert (other is None) == (value is None), key
         if isinstance(value, float):
             assert abs(other - value) <= 1e-6, (key, other, value)
@@ -603,13 +434,3 @@ def test_report_of_recorded_lockstep_run_matches_offline(ros_env, graph_factory,
         a, b = offline.column(name), series[name]
         np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
         assert np.nanmax(np.abs(a - b), initial=0.0) <= 1e-6, name
-
-
-def _flat(metrics: dict[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in metrics.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f'{prefix}{key}.'))
-        else:
-            out[prefix + key] = value
-    return out

@@ -19,7 +19,9 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags (rosbag2 reader/writer) is a pip dependency: see setup.py install_requires. -->
+  <exec_depend>python3-pil</exec_depend>
+  <!-- rosbags (rosbag2 reader/writer), plotly and websocket-client are pip dependencies: see
+       setup.py install_requires. twsbr_tools.browser also needs a Chromium (Debian: chromium). -->
 
   <test_depend>python3-pytest</test_depend>
 

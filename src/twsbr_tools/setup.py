@@ -27,8 +27,10 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    # rosbags: rosbag2 reader/writer (pinned in the repository's requirements.txt).
-    install_requires=['twsbr_core', 'twsbr_bringup', 'rosbags', 'numpy', 'pyyaml'],
+    # rosbags: rosbag2 reader/writer; plotly, pillow: the report's plots and animation;
+    # websocket-client: twsbr_tools.browser (all pinned in the repository's requirements.txt).
+    install_requires=['twsbr_core', 'twsbr_bringup', 'rosbags', 'numpy', 'pyyaml', 'plotly',
+                      'pillow', 'websocket-client'],
     zip_safe=True,
     maintainer='twsbr maintainers',
     maintainer_email='twsbr@example.com',

@@ -17,8 +17,16 @@ writes, all or nothing (a failure leaves ``--out`` untouched):
 * ``DIR/timeseries.csv``: the series (all columns, NaN where there is no data);
 * ``DIR/figures/*.png``: :func:`twsbr_core.figures.write_figures`; panels whose data is
   missing (e.g. ground truth, absent in a real robot's bag) are skipped;
-* ``DIR/report.html``: run info (source, topics and message counts, duration), a metrics
-  table, the figures embedded as base64 PNG, and each skipped panel with the reason.
+* ``DIR/robot.gif``: :func:`twsbr_tools.animation.render_animation`, the robot on the slope;
+* ``DIR/report.html`` (:mod:`twsbr_tools.report_page`): the verdict first (balanced or fell
+  at t, the three main errors with units, pass/fail against
+  :data:`twsbr_core.metrics.SCENARIO_1_BOUNDS`), interactive plots (plotly, plotly.js
+  embedded: it works offline) beside the animation, the scenario table
+  (:mod:`twsbr_tools.scenario_table`), the metrics with units and meaning, run info (source,
+  topics and message counts, duration), the PNG figures, and each left-out panel with the
+  reason (a real robot's bag has no ground truth).
+
+The verdict line is also printed on stderr.
 
 Exit status: 0 on success, 2 when the input cannot be read (truncated or corrupt bag, not a
 bag or run directory, no samples), 1 when the output cannot be written.
@@ -27,15 +35,11 @@ bag or run directory, no samples), 1 when the output cannot be written.
 from __future__ import annotations
 
 import argparse
-import base64
-import datetime
-import html
 import json
-import math
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,39 +49,23 @@ from twsbr_core.io import (
     write_json_atomic,
     write_timeseries_csv,
 )
-from twsbr_core.metrics import TRANSIENT_S, compute_metrics
+from twsbr_core.metrics import Verdict, compute_metrics, run_verdict
+from twsbr_core.params import TABLE_1
 from twsbr_core.simulation import COLUMNS
 
 from . import bag as bagmod
+from .animation import render_animation
+from .report_page import PageInputs, render_page
+from .report_plots import build_plots
+from .scenario_table import resolve_scenario, scenario_rows
+
+if TYPE_CHECKING:
+    from twsbr_core.figures import FigureSet  # matplotlib: imported when figures are drawn
 
 PROG = 'twsbr-report'
 EXIT_OK = 0
 EXIT_OUTPUT = 1
 EXIT_INPUT = 2
-
-#: Columns each metric needs (to say why one is null).
-METRIC_NEEDS: dict[str, tuple[str, ...]] = {
-    'fell': ('psi',),
-    'x_max_abs_error_m': ('x', 'x_r'),
-    'x_rms_error_m': ('x', 'x_r'),
-    'psi_ref_max_abs_error_rad': ('psi', 'psi_ref'),
-    'delta_max_abs_error_rad': ('delta', 'delta_r'),
-    'alpha_final_abs_error_rad': ('alpha', 'alpha_hat'),
-    'alpha_settle_s': ('alpha', 'alpha_hat'),
-    'velocity_rmse.x_dot': ('x_dot', 'x_dot_hat'),
-    'velocity_rmse.psi_dot': ('psi_dot', 'psi_dot_hat'),
-    'velocity_rmse.delta_dot': ('delta_dot', 'delta_dot_hat'),
-    'torque_max_abs_Nm.c_psi': ('c_psi',),
-    'torque_max_abs_Nm.c_delta': ('c_delta',),
-    'torque_max_abs_Nm.c_left': ('c_left',),
-    'torque_max_abs_Nm.c_right': ('c_right',),
-}
-
-#: Figure panel -> the columns it is about (for the "why skipped" text).
-_GROUND_TRUTH_COLUMNS = frozenset(
-    c for c, t in bagmod.COLUMN_TOPICS.items() if t in bagmod.GROUND_TRUTH_TOPICS
-)
-
 
 class InputError(Exception):
     """The input is not a readable bag or run directory (one-line text)."""
@@ -179,173 +167,6 @@ def report_metrics(series: Mapping[str, np.ndarray], info: Mapping[str, Any]) ->
     return metrics
 
 
-def _flatten(metrics: Mapping[str, Any], prefix: str = '') -> list[tuple[str, Any]]:
-    out: list[tuple[str, Any]] = []
-    for key, value in metrics.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.extend(_flatten(value, name + '.'))
-        else:
-            out.append((name, value))
-    return out
-
-
-def _fmt(value: Any) -> str:
-    if isinstance(value, bool):
-        return 'yes' if value else 'no'
-    if isinstance(value, float):
-        return 'inf' if math.isinf(value) else f'{value:.6g}'
-    return str(value)
-
-
-def _column_note(columns: Sequence[str], info: Mapping[str, Any]) -> str:
-    """Why these columns have no data: ground truth absent, topic absent, or only NaN."""
-    gt = [c for c in columns if c in _GROUND_TRUTH_COLUMNS]
-    rest = [c for c in columns if c not in _GROUND_TRUTH_COLUMNS]
-    notes = []
-    if gt:
-        if info.get('kind') == 'bag':
-            needed = sorted({bagmod.COLUMN_TOPICS[c] for c in gt})
-            where = (f'needs ground truth ({", ".join(needed)}), which only a simulator '
-                     'publishes and this bag does not have')
-        else:
-            where = 'needs ground truth, which this run does not have'
-        notes.append(f'no data for {", ".join(gt)}: {where}')
-    if rest:
-        text = f'no data for {", ".join(rest)}'
-        if info.get('kind') == 'bag':
-            present = set(info.get('present_roles', []))
-            absent = sorted({bagmod.COLUMN_TOPICS[c] for c in rest
-                             if c in bagmod.COLUMN_TOPICS} - present)
-            text += (f': topic(s) {", ".join(absent)} not in the bag' if absent
-                     else ': published as NaN or left out of the messages')
-        notes.append(text)
-    return '; '.join(notes)
-
-
-def _metric_note(name: str, value: Any, available: Mapping[str, np.ndarray],
-                 info: Mapping[str, Any]) -> str:
-    needs = METRIC_NEEDS.get(name, ())
-    missing = [c for c in needs if c not in available]
-    if missing and (value is None or name == 'fell'):
-        return _column_note(missing, info) + ('; reported as no' if name == 'fell' else '')
-    if value is None and name == 'alpha_settle_s':
-        return 'the slope estimate never settled (or the slope never changed)'
-    if value is None and name in METRIC_NEEDS:
-        return f'no samples after the {TRANSIENT_S:g} s transient'
-    return ''
-
-
-_CSS = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 70em; color: #222; }
-h1 { font-size: 1.5em; } h2 { font-size: 1.2em; margin-top: 1.6em; }
-table { border-collapse: collapse; margin: 0.5em 0; }
-td, th { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
-th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
-code { font-size: 0.9em; } .note { color: #666; }
-figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
-figcaption { color: #555; font-size: 0.9em; }
-"""
-
-
-def render_html(
-    series: Mapping[str, np.ndarray],
-    info: Mapping[str, Any],
-    metrics: Mapping[str, Any],
-    figures: Sequence[Path],
-    skipped: Mapping[str, str],
-    title: str,
-) -> str:
-    """The self-contained report page."""
-    esc = html.escape
-    available = bagmod.available_columns(series)
-    t = np.asarray(series['t'], dtype=float)
-    parts = [
-        '<!DOCTYPE html>', '<html lang="en"><head><meta charset="utf-8">',
-        f'<title>{esc(title)}</title><style>{_CSS}</style></head><body>',
-        f'<h1>{esc(title)}</h1>',
-        '<h2>Run</h2><table>',
-    ]
-
-    def row(key: str, value: str) -> None:
-        parts.append(f'<tr><th>{esc(key)}</th><td>{value}</td></tr>')
-
-    row('source', f'<code>{esc(str(info["source"]))}</code>')
-    if info['kind'] == 'bag':
-        row('input', f'rosbag2 bag, storage <code>{esc(str(info["storage"]))}</code>'
-            + (f', written by <code>{esc(info["ros_distro"])}</code>' if info['ros_distro']
-               else ''))
-        start = datetime.datetime.fromtimestamp(info['start_ns'] / 1e9, datetime.UTC)
-        row('recorded', esc(start.isoformat(timespec='seconds')) + ' (first message, UTC)')
-        row('bag duration', f'{info["duration_s"]:.3f} s')
-        row('messages', str(info['message_count']))
-        row('rows from', f'<code>{esc(info["row_topic"])}</code> header stamps')
-    else:
-        row('input', 'run directory (<code>timeseries.csv</code>)')
-        for key in ('scenario', 'mode'):
-            if key in info:
-                row(key, esc(str(info[key])))
-    row('samples', str(len(t)))
-    if len(t):
-        row('time span', f'{t[0]:.4f} s to {t[-1]:.4f} s ({t[-1] - t[0]:.4f} s)')
-    no_data = [c for c in COLUMNS if c not in available]
-    if no_data:
-        row('columns without data', esc(_column_note(no_data, info)))
-    parts.append('</table>')
-
-    if info['kind'] == 'bag':
-        parts.append('<h2>Topics</h2><table><tr><th>topic</th><th>type</th>'
-                     '<th>messages</th><th>type hash</th><th>used for</th></tr>')
-        for topic in info['topics']:
-            role = topic['role']
-            used = 'time series' if role else '-'
-            if role and role == info['row_topic']:
-                used = 'time series (rows)'
-            parts.append(
-                f'<tr><td><code>{esc(topic["name"])}</code></td><td><code>{esc(topic["type"])}'
-                f'</code></td><td class="num">{topic["count"]}</td>'
-                f'<td><code>{esc(topic["type_hash"] or "-")}</code></td><td>{used}</td></tr>'
-            )
-        parts.append('</table>')
-
-    parts.append(f'<h2>Metrics</h2><p class="note">Errors over t &gt; {TRANSIENT_S:g} s; '
-                 'computed by <code>twsbr_core.metrics.compute_metrics</code>, also in '
-                 '<code>metrics.json</code>.</p>')
-    parts.append('<table><tr><th>metric</th><th>value</th><th>note</th></tr>')
-    for name, value in _flatten(metrics):
-        if name in ('source',):
-            continue
-        shown = 'null' if value is None else _fmt(value)
-        note = _metric_note(name, value, available, info)
-        parts.append(f'<tr><td><code>{esc(name)}</code></td><td class="num">{esc(shown)}</td>'
-                     f'<td class="note">{esc(note)}</td></tr>')
-    parts.append('</table>')
-
-    parts.append('<h2>Figures</h2>')
-    for path in figures:
-        data = base64.b64encode(path.read_bytes()).decode('ascii')
-        parts.append(f'<figure><img alt="{esc(path.stem)}" src="data:image/png;base64,{data}">'
-                     f'<figcaption><code>{esc(path.name)}</code></figcaption></figure>')
-    if not figures:
-        parts.append('<p>No figure could be drawn.</p>')
-    if skipped:
-        parts.append('<h2>Panels left out</h2><table><tr><th>figure</th><th>why</th></tr>')
-        for name, reason in skipped.items():
-            why = esc(_skip_reason(reason, info))
-            parts.append(f'<tr><td><code>{esc(name)}</code></td><td>{why}</td></tr>')
-        parts.append('</table>')
-    parts.append('</body></html>')
-    return '\n'.join(parts) + '\n'
-
-
-def _skip_reason(reason: str, info: Mapping[str, Any]) -> str:
-    """``write_figures``' reason, with the topics (and ground truth) it comes down to."""
-    columns = [c for c in COLUMNS if f"'{c}'" in reason]
-    if not columns:
-        return reason
-    return f'{reason} ({_column_note(columns, info)})'
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -357,8 +178,54 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--namespace', default='',
                         help='namespace of the twsbr topics in the bag (default: the root, '
                         'or the only match of each topic name)')
+    parser.add_argument('--scenario', metavar='NAME_OR_YAML',
+                        help='the scenario the run used, for the scenario table and the '
+                        'torque limit (default: the one metrics.json names; a bag names none)')
     parser.add_argument('--title', help='report title (default: from the input name)')
     return parser
+
+
+def write_report(
+    out: Path,
+    series: Mapping[str, np.ndarray],
+    info: Mapping[str, Any],
+    metrics: Mapping[str, Any],
+    *,
+    title: str,
+    scenario: str | None = None,
+) -> tuple[Verdict, FigureSet]:
+    """Write metrics.json, timeseries.csv, figures/, robot.gif and report.html into ``out``.
+
+    ``out`` is a fresh directory (:func:`main` writes into a temporary one and renames it).
+    """
+    from plotly.offline import get_plotlyjs
+
+    from twsbr_core.figures import write_figures
+
+    available = bagmod.available_columns(series)
+    verdict = run_verdict(available, metrics)
+    write_json_atomic(out / 'metrics.json', metrics)
+    write_timeseries_csv(out / 'timeseries.csv', series)
+    figs = write_figures(available, out / 'figures')
+    sc, scenario_note = resolve_scenario(metrics.get('scenario'), scenario)
+    robot = sc.true_robot if sc is not None else TABLE_1
+    anim = render_animation(available, robot, fall_time_s=verdict.fall_time_s)
+    if anim is not None:
+        (out / 'robot.gif').write_bytes(anim.gif)
+    plots = build_plots(
+        available, verdict.bounds, fall_time_s=verdict.fall_time_s,
+        torque_limit=sc.controller.torque_limit if sc is not None else None,
+    )
+    page = render_page(PageInputs(
+        title=title, series=series, info=info, metrics=metrics, verdict=verdict,
+        scenario_rows=scenario_rows(sc) if sc is not None else [],
+        scenario_note=(f'From {scenario_note}.' if sc is not None else
+                       f'Scenario settings not shown: {scenario_note}.'),
+        plots=plots, plotly_js=get_plotlyjs() if plots is not None else '', animation=anim,
+        figures=figs.written, skipped_figures=figs.skipped,
+    ))
+    (out / 'report.html').write_text(page, encoding='utf-8')
+    return verdict, figs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -375,19 +242,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     title = args.title or f'twsbr report: {args.input.resolve().name}'
     try:
         with atomic_output_dir(args.out) as tmp:
-            write_json_atomic(tmp / 'metrics.json', metrics)
-            write_timeseries_csv(tmp / 'timeseries.csv', series)
-            from twsbr_core.figures import write_figures
-
-            figs = write_figures(bagmod.available_columns(series), tmp / 'figures')
-            page = render_html(series, info, metrics, figs.written, figs.skipped, title)
-            (tmp / 'report.html').write_text(page, encoding='utf-8')
+            verdict, figs = write_report(tmp, series, info, metrics, title=title,
+                                         scenario=args.scenario)
     except Exception as exc:
         print(f'{PROG}: error: cannot write {args.out}: {type(exc).__name__}: {exc}',
               file=sys.stderr)
         return EXIT_OUTPUT
     print(f'{PROG}: wrote {args.out} ({len(figs.written)} figures, {len(figs.skipped)} '
           f'left out, {len(series["t"])} samples)', file=sys.stderr)
+    print(f'{PROG}: {verdict.summary()}', file=sys.stderr)
     print(json.dumps(json.loads((args.out / 'metrics.json').read_text()), indent=2))
     return EXIT_OK
 
