@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from twsbr_core.metrics import METRICS_BEGIN, METRICS_END, metrics_markdown
 from twsbr_core.paper_check import BEGIN, END, render
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -22,3 +23,9 @@ def test_what_the_paper_gets_wrong_section_is_current():
 def test_readme_shows_the_two_commands():
     text = README.read_text(encoding="utf-8")
     assert "make demo" in text and "make test" in text
+
+
+def test_metrics_table_and_bounds_are_current():
+    text = README.read_text(encoding="utf-8")
+    section = text[text.index(METRICS_BEGIN) : text.index(METRICS_END) + len(METRICS_END)]
+    assert section == metrics_markdown()
