@@ -38,6 +38,7 @@ PYTHON_KEYS: dict[str, str | None] = {
     'tqdm': 'python3-tqdm',
     'PIL': 'python3-pil',
     'websockets': 'python3-websockets',
+    'websocket': 'python3-websocket',  # websocket-client
     'mujoco': 'python3-mujoco-pip',
     'rosbags': 'python3-rosbags-pip',
     'mcap': None,

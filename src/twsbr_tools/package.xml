@@ -19,8 +19,11 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-websocket</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip only (no rosdep key): plotly; see setup.py install_requires. -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -14,8 +14,8 @@ topic of the graph and assembles one row per sample stamp in the columns of
 scenario or a fall) the other nodes are stopped (SIGINT, then SIGTERM / SIGKILL after
 timeouts) and ``DIR/timeseries.csv``, ``DIR/metrics.json`` and ``DIR/figures/*.png`` are
 written with the offline simulator's writers (:mod:`twsbr_offline.io`,
-:mod:`twsbr_offline.figures`).
-SIGINT / SIGTERM to the launcher are forwarded.
+:mod:`twsbr_offline.figures`); the verdict line (:func:`twsbr_offline.metrics.run_verdict`) goes
+to stderr. SIGINT / SIGTERM to the launcher are forwarded.
 
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
 a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
@@ -67,7 +67,7 @@ from twsbr_offline.cli import (
 )
 from twsbr_offline.figures import write_figures
 from twsbr_offline.io import write_json_atomic, write_timeseries_csv
-from twsbr_offline.metrics import compute_metrics
+from twsbr_offline.metrics import compute_metrics, run_verdict
 
 #: Node processes: (name, module ``<package>.<executable>``; see :func:`node_executable`).
 NODES = (
@@ -427,6 +427,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     metrics['steps_per_second'] = n / wall if wall else None
     write_json_atomic(out / 'metrics.json', metrics)
     print(json.dumps(metrics, indent=2))
+    print(f'twsbr-launch: {run_verdict(series, metrics).summary()}', file=sys.stderr)
     if not args.no_figures:
         try:
             write_figures(series, out / 'figures', title=scenario.name)
