@@ -490,7 +490,9 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     from pathlib import Path
 
-    parser = argparse.ArgumentParser(prog="python -m twsbr_offline.metrics", description=main.__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m twsbr_offline.metrics", description=main.__doc__
+    )
     parser.add_argument("--readme", type=Path, help="rewrite this README's metrics block")
     args = parser.parse_args(argv)
     block = metrics_markdown()
