@@ -15,7 +15,7 @@ SRC_PKGS = $(wildcard src/twsbr_core/) $(filter-out src/twsbr_core/,$(sort $(wil
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 
-.PHONY: venv test demo lint clean
+.PHONY: venv test demo lint lock clean
 
 venv: $(STAMP)
 
@@ -49,6 +49,25 @@ demo: venv
 
 lint: venv
 	$(VENV)/bin/ruff check .
+
+# Regenerate requirements.txt from requirements.in with uv (pinned there). Existing pins are
+# kept unless requirements.in no longer allows them (LOCK_FLAGS='--upgrade-package NAME' moves
+# one). Resolved for CPython 3.11 on manylinux_2_28 x86_64; the same resolution for 3.12 must
+# give the same pins, or the lock is left unchanged and this fails.
+LOCK_FLAGS ?=
+UV_COMPILE = $(VENV)/bin/uv pip compile --quiet --python-platform x86_64-manylinux_2_28 \
+	--custom-compile-command 'make lock' requirements.in $(LOCK_FLAGS)
+lock: venv
+	@set -e; tmp=$$(mktemp -d); trap 'rm -rf "$$tmp"' EXIT; \
+	cp requirements.txt "$$tmp/py311.txt"; cp requirements.txt "$$tmp/py312.txt"; \
+	$(UV_COMPILE) --python-version 3.11 -o "$$tmp/py311.txt"; \
+	$(UV_COMPILE) --python-version 3.12 -o "$$tmp/py312.txt"; \
+	grep -v '^ *#' "$$tmp/py311.txt" > "$$tmp/pins311"; grep -v '^ *#' "$$tmp/py312.txt" > "$$tmp/pins312"; \
+	if ! diff -u "$$tmp/pins311" "$$tmp/pins312"; then \
+	  echo "make lock: Python 3.11 and 3.12 resolve to different pins (diff above); requirements.txt unchanged" >&2; \
+	  exit 1; \
+	fi; \
+	cp "$$tmp/py311.txt" requirements.txt; echo "requirements.txt: $$(wc -l < "$$tmp/pins311") pins"
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .ruff_cache
