@@ -1,0 +1,1 @@
+"""Live view of the twsbr graph: Foxglove WebSocket bridge and RViz markers (``twsbr-foxglove``)."""

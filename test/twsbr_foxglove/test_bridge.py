@@ -1,0 +1,254 @@
+"""``twsbr-foxglove`` beside a lockstep graph: a WebSocket client and an RViz-like subscriber
+receive the robot's scene and the signals, one message per sample, with the graph's values."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from foxglove_ws_client import SUBPROTOCOL, FoxgloveClient, protobuf_class
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from visualization_msgs.msg import Marker, MarkerArray
+
+from twsbr_bringup.qos import DATA_QOS
+from twsbr_core.io import read_timeseries_csv
+from twsbr_foxglove import channels
+from twsbr_foxglove.scene import ENTITY_IDS, pitch_of
+
+DURATION_S = 5.0
+SCENE_RATE_HZ = 50.0
+#: (channel, field, timeseries column) of the signals checked value by value.
+SIGNAL_COLUMNS = [
+    (channels.PITCH, 'value', 'psi'),
+    (channels.PITCH_ESTIMATE, 'value', 'psi_hat'),
+    (channels.X, 'value', 'x'),
+    (channels.X_REFERENCE, 'value', 'x_r'),
+    (channels.SLOPE, 'value', 'alpha'),
+    (channels.SLOPE_ESTIMATE, 'value', 'alpha_hat'),
+    (channels.TORQUES, 'C_L', 'c_left'),
+    (channels.TORQUES, 'C_R', 'c_right'),
+]
+
+
+def start_bridge(env: dict[str, str], *args: str) -> tuple[subprocess.Popen[str], str]:
+    """Start the bridge; return it and the ws:// URL from its ready line."""
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'twsbr_foxglove.bridge', *args], env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stderr is not None
+    line = proc.stderr.readline()  # blocks until the node is up (or the process ends)
+    if 'serving ws://' not in line:
+        proc.kill()
+        pytest.fail(f'bridge did not start: {line}{proc.stderr.read()}')
+    return proc, line.split('serving ', 1)[1].split(' ', 1)[0]
+
+
+def stop(proc: subprocess.Popen[str], signum: int = signal.SIGINT) -> tuple[int, str]:
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=15)
+    return proc.returncode, err
+
+
+class MarkerListener:
+    """robot_markers subscriber in its own rclpy context (the test's domain)."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('marker_listener', context=self.context)
+        self.arrays: list[MarkerArray] = []
+        self.node.create_subscription(
+            MarkerArray, channels.ROBOT_MARKERS, self.arrays.append, DATA_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_for_publisher(self, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while self.node.count_publishers('/' + channels.ROBOT_MARKERS) < 1:
+            assert time.monotonic() < deadline, 'robot_markers publisher not discovered'
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+@pytest.mark.ros
+def test_bridge_streams_scene_signals_and_markers(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    bridge, url = start_bridge(ros_env, '--port', '0', '--scene-rate', str(SCENE_RATE_HZ))
+    client = listener = None
+    try:
+        client = FoxgloveClient(url)
+        assert client.subprotocol == SUBPROTOCOL
+        wanted = {channels.SCENE, channels.TRANSFORMS, *(s.topic for s in channels.SIGNALS)}
+        client.wait_for_topics(wanted)
+        listener = MarkerListener(int(ros_env['ROS_DOMAIN_ID']))
+        listener.wait_for_publisher()
+
+        out = tmp_path / 'run'
+        launch = [
+            sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
+            '--mode', 'lockstep', '--duration', str(DURATION_S), '--timeout', '60',
+            '--no-figures', '--out', str(out),
+        ]
+        proc = subprocess.run(launch, env=ros_env, capture_output=True, text=True, timeout=90)
+        assert proc.returncode == 0, proc.stderr[-4000:]
+        time.sleep(1.0)  # the last messages in flight to the bridge and on to the client
+        code, err = stop(bridge)
+        assert code == 0, err
+        assert 'Traceback' not in err, err
+    finally:
+        if bridge.poll() is None:
+            bridge.kill()
+        if client is not None:
+            client.close()
+        if listener is not None:
+            listener.close()
+    assert client.error is None, client.error
+
+    series = read_timeseries_csv(out / 'timeseries.csv')
+    samples = json.loads((out / 'metrics.json').read_text())['samples']
+    assert samples == int(DURATION_S * 200) + 1
+    stamps = [round(t * 1e9) for t in series['t']]
+    row_of = {ns: i for i, ns in enumerate(stamps)}
+
+    # Every signal at the control rate: every sample stamp once (sample 0 may be repeated
+    # by the start-up handshake), with the value the graph published.
+    counts = {}
+    for signal_, field, column in SIGNAL_COLUMNS:
+        received = client.topics[signal_.topic]
+        assert received.channel['encoding'] == 'json'
+        assert json.loads(received.channel['schema'])['properties'].keys() >= {field}
+        messages = received.json()
+        counts[signal_.topic] = len(messages)
+        assert {t for t, _ in messages} == set(stamps), signal_.topic
+        for log_time, msg in messages:
+            assert msg['timestamp']['sec'] * 10**9 + msg['timestamp']['nsec'] == log_time
+            want = series[column][row_of[log_time]]
+            assert msg[field] == pytest.approx(want, rel=0, abs=1e-12), (signal_.topic, log_time)
+    assert all(samples <= n <= samples + 20 for n in counts.values()), counts
+
+    # The scene: once per 1/SCENE_RATE_HZ of sample time; its body drawn at the true pitch
+    # of that sample and the ghost at the latest pitch estimate (this sample's or the last).
+    period_ns = round(1e9 / SCENE_RATE_HZ)
+    first_in_period: dict[int, int] = {}
+    for ns in stamps:
+        first_in_period.setdefault(ns // period_ns, ns)
+    scene_stamps = sorted(first_in_period.values())
+    assert len(scene_stamps) == int(DURATION_S * SCENE_RATE_HZ) + 1
+    scene = client.topics[channels.SCENE]
+    assert scene.channel['schemaName'] == 'foxglove.SceneUpdate'
+    assert scene.log_times() == scene_stamps
+    assert client.topics[channels.TRANSFORMS].log_times() == scene_stamps
+    update_cls = protobuf_class(scene.channel)
+    psi, psi_hat = series['psi'], series['psi_hat']
+    for log_time, payload in scene.messages:
+        update = update_cls.FromString(payload)
+        entities = {e.id: e for e in update.entities}
+        assert tuple(entities) == ENTITY_IDS
+        row = row_of[log_time]
+        o = entities['robot'].cubes[0].pose.orientation
+        assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi[row], abs=1e-9)
+        assert len(entities['robot'].cylinders) == 2  # the wheels
+        ghosts = entities['estimate'].cubes
+        if not ghosts:  # no estimate has arrived yet: only possible in the first scene
+            assert row == 0
+            continue
+        o = ghosts[0].pose.orientation
+        ghost = pitch_of((o.x, o.y, o.z, o.w))
+        assert min(abs(ghost - psi_hat[r]) for r in (row, max(row - 1, 0))) < 1e-9, log_time
+
+    # The same scene as a MarkerArray for RViz and bags.
+    arrays = listener.arrays
+    marker_stamps = [a.markers[0].header.stamp.sec * 10**9 + a.markers[0].header.stamp.nanosec
+                     for a in arrays]
+    assert marker_stamps == scene_stamps
+    for array, log_time in zip(arrays, marker_stamps, strict=True):
+        assert array.markers[0].action == Marker.DELETEALL
+        assert {m.ns for m in array.markers[1:]} <= set(ENTITY_IDS)
+        body = next(m for m in array.markers if m.ns == 'robot' and m.id == 0)
+        assert body.type == Marker.CUBE and body.header.frame_id == 'world'
+        o = body.pose.orientation
+        assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi[row_of[log_time]], abs=1e-9)
+    print(f'samples {samples}; messages per channel: {counts}; scenes {len(scene.messages)}; '
+          f'marker arrays {len(arrays)}')
+    assert f'{channels.SCENE} {len(scene_stamps)}' in err
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.ros
+def test_port_in_use_is_one_line_exit_2(ros_env: dict[str, str]) -> None:
+    with socket.socket() as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = subprocess.run(
+            [sys.executable, '-m', 'twsbr_foxglove.bridge', '--port', str(port)],
+            env=ros_env, capture_output=True, text=True, timeout=60,
+        )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f'twsbr-foxglove: error: cannot listen on 127.0.0.1:{port}: address already in use'
+    ]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('args, text', [
+    (['--host', 'not a host'], "bad host 'not a host': not an IP address or host name"),
+    (['--host', '300.1.2.3'], "bad host '300.1.2.3': not an IP address or host name"),
+    (['--port', '70000'], '--port must be 0..65535, got 70000'),
+    (['--scene-rate', '-1'], '--scene-rate must be >= 0 Hz, got -1.0'),
+])
+def test_bad_arguments_are_one_line_exit_2(
+    ros_env: dict[str, str], args: list[str], text: str
+) -> None:
+    proc = subprocess.run([sys.executable, '-m', 'twsbr_foxglove.bridge', *args],
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [f'twsbr-foxglove: error: {text}']
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_cleanly(ros_env: dict[str, str], signum: int) -> None:
+    bridge, url = start_bridge(ros_env, '--port', str(free_port()))
+    client = FoxgloveClient(url)  # a connected client must not hold the shutdown up
+    try:
+        client.wait_for_topics({channels.SCENE})
+        start = time.monotonic()
+        code, err = stop(bridge, signum)
+        assert time.monotonic() - start < 10.0
+    finally:
+        client.close()
+        if bridge.poll() is None:
+            bridge.kill()
+    assert code == 0, err
+    assert 'Traceback' not in err
+    assert err.strip().splitlines()[-1].startswith('twsbr-foxglove: stopped; messages sent:')
