@@ -18,6 +18,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <!-- render.py (the README picture) -->
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- foxglove-sdk comes from PyPI (requirements.txt); rosdep has no key for it -->
 
   <test_depend>python3-pytest</test_depend>

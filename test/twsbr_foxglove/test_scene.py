@@ -189,3 +189,45 @@ def test_shipped_layout_is_the_generated_one_and_uses_the_channels() -> None:
             assert field in fields[topic], path['value']
             plotted.add(topic)
     assert plotted == set(fields)  # every signal channel is plotted
+
+
+def test_render_draws_the_bridge_scenes(tmp_path) -> None:
+    """The README picture's pipeline: offline samples -> LiveScene -> matplotlib."""
+    from twsbr_foxglove import render
+
+    scenes = render.scenes_of_scenario('paper_scenario_1', (0.03, 0.5))
+    assert [s.stamp_ns for s in scenes] == [30_000_000, 500_000_000]
+    box = scenes[0].entity('robot').boxes[0]
+    corners = render.box_corners(box)
+    centre = tuple(sum(c[i] for c in corners) / 8 for i in range(3))
+    assert centre == pytest.approx(box.position)
+    assert math.dist(corners[0], corners[7]) == pytest.approx(math.hypot(*box.size))
+    out = render.render(scenes, tmp_path / 'scene.png', 'test')
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+
+def test_readme_live_view_numbers_are_the_code_s() -> None:
+    """The constants the README's live-view section quotes."""
+    import importlib.metadata
+    from pathlib import Path
+
+    import test_bridge
+
+    from twsbr_bringup.qos import DATA_QOS
+    from twsbr_foxglove import bridge, foxglove_out
+
+    text = (Path(__file__).resolve().parents[2] / 'README.md').read_text()
+    section = text[text.index('## Live view (Foxglove, RViz)'):text.index('## Offline simulation')]
+    flat = ' '.join(section.split())
+    sdk = '.'.join(importlib.metadata.version('foxglove-sdk').split('.')[:2])
+    for phrase in (
+        f'ws://127.0.0.1:{bridge.DEFAULT_PORT}',
+        f'(default {bridge.DEFAULT_SCENE_RATE_HZ:g};',
+        f'keep-last** {DATA_QOS.depth}',
+        f'at most {foxglove_out.BACKLOG:,} messages per'.replace(',', ' '),
+        f'`robot_markers` is reliable, keep-last {bridge.MARKER_QOS.depth}.',
+        f'runs a {test_bridge.DURATION_S:g} s lockstep graph',
+        f'`foxglove.sdk.v1` of foxglove-sdk {sdk})',
+    ):
+        assert phrase in flat, phrase

@@ -37,8 +37,9 @@ from twsbr_core.timebase import split_ns
 from . import channels
 from .scene import FOLLOW_FRAME, Entity, Quat, Rgba, Scene, Vec3
 
-#: Messages kept per client before the oldest are dropped (the SDK's default).
-BACKLOG = 1024
+#: Messages kept per client before the oldest are dropped: about 7 s of the signals at
+#: 200 Hz in real time (the SDK's default, 1024, is under a second), a few MB per client.
+BACKLOG = 10_000
 _HOSTNAME = re.compile(r'^(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?\.?)+$')
 
 
@@ -146,19 +147,25 @@ class FoxgloveOutput:
             s.topic: Channel(s.topic, schema=s.schema, context=context, metadata=s.metadata)
             for s in channels.SIGNALS
         }
+        # The JSON text of each signal message, formatted directly (a third of the bridge's
+        # per-sample time went to json.dumps): the values are finite floats (the bridge's
+        # input checks reject NaN/Inf), whose repr is valid JSON and round-trips exactly.
+        self._templates = {
+            s.topic: '{"timestamp":{"sec":%d,"nsec":%d},'
+            + ','.join(f'"{f}":%r' for f in s.fields) + '}'
+            for s in channels.SIGNALS
+        }
         self.logged: dict[str, int] = dict.fromkeys(
             [channels.SCENE, channels.TRANSFORMS, *self._signals], 0
         )
 
     def signal(self, signal: channels.Signal, stamp_ns: int, *values: float) -> None:
-        """Log one message of ``signal`` (values in the order of its fields)."""
+        """Log one message of ``signal`` (finite values in the order of its fields)."""
         channel = self._signals[signal.topic]
         if not channel.has_sinks():
             return
-        sec, nsec = split_ns(stamp_ns)
-        message: dict[str, object] = {'timestamp': {'sec': sec, 'nsec': nsec}}
-        message.update(zip(signal.fields, values, strict=True))
-        channel.log(message, log_time=stamp_ns)
+        channel.log(self._templates[signal.topic] % (*split_ns(stamp_ns), *values),
+                    log_time=stamp_ns)
         self.logged[signal.topic] += 1
 
     def scene(self, scene: Scene) -> None:

@@ -125,7 +125,7 @@ class Geometry:
     D: float
     wheel_width: float = 0.05
     body_depth: float = 0.12
-    terrain_size: tuple[float, float] = (4.0, 1.6)
+    terrain_size: tuple[float, float] = (2.4, 1.2)
 
     @classmethod
     def from_params(cls, params: RobotParameters | None = None) -> Geometry:
