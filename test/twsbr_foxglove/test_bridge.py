@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import rclpy
 from foxglove_ws_client import SUBPROTOCOL, FoxgloveClient, protobuf_class
@@ -21,10 +22,14 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from twsbr_bringup.qos import DATA_QOS
 from twsbr_core.io import read_timeseries_csv
+from twsbr_core.scenario import load_scenario
+from twsbr_core.simulation import COLUMNS, simulate
 from twsbr_foxglove import channels
 from twsbr_foxglove.scene import ENTITY_IDS, pitch_of
 
 DURATION_S = 5.0
+#: Columns that must equal the offline run, as in test_graph.py.
+PARITY_COLUMNS = [c for c in COLUMNS if c not in ('s_2',)]
 SCENE_RATE_HZ = 50.0
 #: (channel, field, timeseries column) of the signals checked value by value.
 SIGNAL_COLUMNS = [
@@ -129,8 +134,16 @@ def test_bridge_streams_scene_signals_and_markers(
     assert client.error is None, client.error
 
     series = read_timeseries_csv(out / 'timeseries.csv')
-    samples = json.loads((out / 'metrics.json').read_text())['samples']
-    assert samples == int(DURATION_S * 200) + 1
+    metrics = json.loads((out / 'metrics.json').read_text())
+    samples = metrics['samples']
+    assert samples == int(DURATION_S * 200) + 1, (metrics, proc.stderr[-6000:])
+    # The viewer does not change the run: the graph with it attached is the offline run.
+    offline = simulate(load_scenario('paper_scenario_1').with_overrides(duration=DURATION_S))
+    for name in PARITY_COLUMNS:
+        a, b = offline.column(name), series[name]
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        ok = ~np.isnan(a)
+        assert np.max(np.abs(a[ok] - b[ok]), initial=0.0) <= 1e-6, (name, proc.stderr[-6000:])
     stamps = [round(t * 1e9) for t in series['t']]
     row_of = {ns: i for i, ns in enumerate(stamps)}
 

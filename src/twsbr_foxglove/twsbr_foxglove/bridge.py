@@ -107,7 +107,10 @@ class FoxgloveBridge(Node):
         self._markers = self.create_publisher(MarkerArray, channels.ROBOT_MARKERS, MARKER_QOS)
         self.markers_published = 0
 
-    def _check(self, topic: str, check: VectorCheck, values, names) -> tuple[float, ...] | None:  # noqa: ANN001
+    def _check(
+        self, topic: str, check: VectorCheck, values: Sequence[float], names: Sequence[str] | None
+    ) -> tuple[float, ...] | None:
+        """The checked values, or None after counting and warning about the rejection."""
         try:
             return check.check(values, names)
         except RejectedInput as exc:
