@@ -164,7 +164,7 @@ def test_bridge_streams_scene_signals_and_markers(
     assert all(samples <= n <= samples + 20 for n in counts.values()), counts
 
     # The scene: once per 1/SCENE_RATE_HZ of sample time; its body drawn at the true pitch
-    # of that sample and the ghost at the latest pitch estimate (this sample's or the last).
+    # of that sample and the ghost at the pitch estimate of the same sample.
     period_ns = round(1e9 / SCENE_RATE_HZ)
     first_in_period: dict[int, int] = {}
     for ns in stamps:
@@ -185,13 +185,8 @@ def test_bridge_streams_scene_signals_and_markers(
         o = entities['robot'].cubes[0].pose.orientation
         assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi[row], abs=1e-9)
         assert len(entities['robot'].cylinders) == 2  # the wheels
-        ghosts = entities['estimate'].cubes
-        if not ghosts:  # no estimate has arrived yet: only possible in the first scene
-            assert row == 0
-            continue
-        o = ghosts[0].pose.orientation
-        ghost = pitch_of((o.x, o.y, o.z, o.w))
-        assert min(abs(ghost - psi_hat[r]) for r in (row, max(row - 1, 0))) < 1e-9, log_time
+        o = entities['estimate'].cubes[0].pose.orientation
+        assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi_hat[row], abs=1e-9)
 
     # The same scene as a MarkerArray for RViz and bags.
     arrays = listener.arrays

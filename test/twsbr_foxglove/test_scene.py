@@ -18,6 +18,7 @@ from twsbr_foxglove.foxglove_out import check_host, follow_transform, scene_upda
 from twsbr_foxglove.markers import marker_array
 from twsbr_foxglove.scene import (
     ENTITY_IDS,
+    MAX_WAIT_NS,
     Geometry,
     LiveScene,
     PathIntegrator,
@@ -31,16 +32,19 @@ MS = 1_000_000
 
 
 def scene_at(x: float, psi: float, delta: float = 0.0, alpha: float = 0.0, **estimates: float):
+    """The scene of one sample at t = 0 with the given inputs (the others never arrive)."""
     live = LiveScene(G, 0)
-    live.on_slope(alpha)
+    scenes = live.on_state(0, x, psi, delta) + live.on_slope(0, alpha)
     if 'psi_hat' in estimates:
-        live.on_estimate(estimates.get('x_hat', x), estimates['psi_hat'])
+        scenes += live.on_estimate(0, estimates.get('x_hat', x), estimates['psi_hat'])
     if 'alpha_hat' in estimates:
-        live.on_slope_estimate(estimates['alpha_hat'])
+        scenes += live.on_slope_estimate(0, estimates['alpha_hat'])
     if 'x_ref' in estimates:
-        live.on_reference(estimates['x_ref'])
-    scene = live.on_state(0, x, psi, delta)
-    assert scene is not None
+        scenes += live.on_reference(0, estimates['x_ref'])
+    if not scenes:  # an input is missing: drawn as it stands once it waited long enough
+        scenes = live.on_state(MAX_WAIT_NS + 1, x, psi, delta)
+    (scene,) = scenes
+    assert scene.stamp_ns == 0
     return scene
 
 
@@ -123,14 +127,44 @@ def test_missing_inputs_draw_no_ghost_or_reference() -> None:
     assert 'est. -' in scene.entity('label').texts[0].text
 
 
+def feed(live: LiveScene, k: int, psi_hat: float | None = None) -> list:
+    """Sample k (5 ms period) in the graph's order: truth, then estimate and reference."""
+    ns = k * 5 * MS
+    return (live.on_state(ns, 0.01 * k, 0.001 * k, 0.0) + live.on_slope(ns, 0.0)
+            + live.on_estimate(ns, 0.01 * k, 0.001 * k if psi_hat is None else psi_hat)
+            + live.on_slope_estimate(ns, 0.0) + live.on_reference(ns, 0.0))
+
+
 def test_scene_schedule_and_restart() -> None:
     live = LiveScene(G, 20 * MS)
-    due = [k for k in range(12) if live.on_state(k * 5 * MS, 0.01 * k, 0.0, 0.0) is not None]
-    assert due == [0, 4, 8]
-    live.on_state(0, 0.0, 0.0, 0.0)  # a restarted simulator: stamps begin again
+    drawn = [s.stamp_ns for k in range(12) for s in feed(live, k)]
+    assert drawn == [0, 20 * MS, 40 * MS]
+    feed(live, 0)  # a restarted simulator: stamps begin again
     assert live.restarts == 1 and len(live.path.trail) == 1
     with pytest.raises(ValueError):
         LiveScene(G, -1)
+
+
+def test_a_scene_pairs_the_inputs_of_its_sample() -> None:
+    """The estimate of sample k arriving after the truth of k + 1 still goes with sample k."""
+    live = LiveScene(G, 0)
+    assert live.on_state(0, 0.0, 0.3, 0.0) + live.on_slope(0, 0.0) == []
+    assert live.on_state(5 * MS, 0.0, 0.2, 0.0) == []  # k = 0 still waits for its estimate
+    assert live.on_slope(5 * MS, 0.0) == []
+    scenes = (live.on_estimate(0, 0.0, 0.25) + live.on_slope_estimate(0, 0.0)
+              + live.on_reference(0, 0.0))
+    (scene,) = scenes
+    assert scene.stamp_ns == 0
+    assert pitch_of(scene.entity('robot').boxes[0].orientation) == pytest.approx(0.3)
+    assert pitch_of(scene.entity('estimate').boxes[0].orientation) == pytest.approx(0.25)
+
+
+def test_without_an_observer_the_robot_is_still_drawn() -> None:
+    live = LiveScene(G, 0)
+    drawn = [(k, s) for k in range(102) for s in live.on_state(k * 5 * MS, 0.0, 0.1, 0.0)]
+    # Scene k waits for its estimate for MAX_WAIT_NS of sample time, then is drawn without.
+    assert [(k, s.stamp_ns) for k, s in drawn] == [(101, 0)]
+    assert drawn[0][1].entity('estimate').boxes == ()
 
 
 def test_scene_update_and_markers_carry_the_same_primitives() -> None:
@@ -229,5 +263,6 @@ def test_readme_live_view_numbers_are_the_code_s() -> None:
         f'`robot_markers` is reliable, keep-last {bridge.MARKER_QOS.depth}.',
         f'runs a {test_bridge.DURATION_S:g} s lockstep graph',
         f'`foxglove.sdk.v1` of foxglove-sdk {sdk})',
+        'half a second of sample time late' if MAX_WAIT_NS == 500_000_000 else '(MAX_WAIT_NS)',
     ):
         assert phrase in flat, phrase

@@ -14,7 +14,8 @@ namespaces and remapping work) and serves, through foxglove-sdk's WebSocket serv
   estimate, torques): one message per ROS message, i.e. at the control rate, with the sample
   stamp as log time;
 * ``/scene`` (``foxglove.SceneUpdate``, :mod:`.scene`) and ``/tf`` (world -> base_footprint)
-  at ``--scene-rate`` Hz of sample time (0: every sample);
+  at ``--scene-rate`` Hz of sample time (0: every sample), each drawn from the inputs of one
+  sample (paired by stamp, :class:`~.scene.LiveScene`);
 
 and publishes the same scene as ``visualization_msgs/MarkerArray`` on ``robot_markers`` for
 RViz and bags. On a robot without ground truth, remap ``ground_truth/state:=measured_positions``
@@ -58,7 +59,7 @@ from twsbr_core.safety import EFFORT_LIMIT, POSITION_LIMITS, SLOPE_LIMIT, Reject
 from . import channels
 from .foxglove_out import FoxgloveOutput, ServerError, start_server
 from .markers import marker_array
-from .scene import Geometry, LiveScene
+from .scene import Geometry, LiveScene, Scene
 
 PROG = 'twsbr-foxglove'
 DEFAULT_HOST = '127.0.0.1'
@@ -125,32 +126,37 @@ class FoxgloveBridge(Node):
         x, psi, delta = values
         self.output.signal(channels.PITCH, ns, psi)
         self.output.signal(channels.X, ns, x)
-        scene = self.live.on_state(ns, x, psi, delta)
-        if scene is None:
-            return
-        self.output.scene(scene)
-        if self._markers.get_subscription_count() > 0:
-            self._markers.publish(marker_array(scene))
-            self.markers_published += 1
+        self._draw(self.live.on_state(ns, x, psi, delta))
+
+    def _draw(self, scenes: list[Scene]) -> None:
+        """Send the scenes that became complete to Foxglove and robot_markers."""
+        for scene in scenes:
+            self.output.scene(scene)
+            if self._markers.get_subscription_count() > 0:
+                self._markers.publish(marker_array(scene))
+                self.markers_published += 1
 
     def _on_slope(self, msg: JointState) -> None:
         values = self._check(topics.GROUND_TRUTH_SLOPE, self._slope_check, msg.position, msg.name)
         if values is not None:
-            self.live.on_slope(values[0])
-            self.output.signal(channels.SLOPE, stamp_ns(msg.header.stamp), values[0])
+            ns = stamp_ns(msg.header.stamp)
+            self.output.signal(channels.SLOPE, ns, values[0])
+            self._draw(self.live.on_slope(ns, values[0]))
 
     def _on_estimate(self, msg: JointState) -> None:
         values = self._check(topics.ESTIMATED_STATE, self._estimate_check, msg.position, msg.name)
         if values is not None:
-            self.live.on_estimate(values[0], values[1])
-            self.output.signal(channels.PITCH_ESTIMATE, stamp_ns(msg.header.stamp), values[1])
+            ns = stamp_ns(msg.header.stamp)
+            self.output.signal(channels.PITCH_ESTIMATE, ns, values[1])
+            self._draw(self.live.on_estimate(ns, values[0], values[1]))
 
     def _on_slope_estimate(self, msg: JointState) -> None:
         values = self._check(
             topics.ESTIMATED_SLOPE, self._slope_estimate_check, msg.position, msg.name)
         if values is not None:
-            self.live.on_slope_estimate(values[0])
-            self.output.signal(channels.SLOPE_ESTIMATE, stamp_ns(msg.header.stamp), values[0])
+            ns = stamp_ns(msg.header.stamp)
+            self.output.signal(channels.SLOPE_ESTIMATE, ns, values[0])
+            self._draw(self.live.on_slope_estimate(ns, values[0]))
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         check = self._reference_check
@@ -160,8 +166,9 @@ class FoxgloveBridge(Node):
             return
         values = self._check(topics.REFERENCE, check, msg.points[0].positions, msg.joint_names)
         if values is not None:
-            self.live.on_reference(values[0])
-            self.output.signal(channels.X_REFERENCE, stamp_ns(msg.header.stamp), values[0])
+            ns = stamp_ns(msg.header.stamp)
+            self.output.signal(channels.X_REFERENCE, ns, values[0])
+            self._draw(self.live.on_reference(ns, values[0]))
 
     def _on_effort(self, msg: JointState) -> None:
         values = self._check(topics.CONTROL_EFFORT, self._effort_check, msg.effort, None)

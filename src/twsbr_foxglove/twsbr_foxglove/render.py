@@ -104,17 +104,17 @@ def scenes_of_scenario(name: str, instants: Sequence[float]) -> list[Scene]:
     col = {c: result.column(c) for c in ('t', 'x', 'psi', 'delta', 'alpha', 'x_hat',
                                           'psi_hat', 'alpha_hat', 'x_r')}
     live = LiveScene(Geometry.from_params(scenario.true_robot), 0)
-    wanted = sorted(instants)
     scenes: list[Scene] = []
     for k, t in enumerate(col['t']):
-        live.on_slope(float(col['alpha'][k]))
-        scene = live.on_state(round(t * 1e9), float(col['x'][k]), float(col['psi'][k]),
-                              float(col['delta'][k]))
-        if len(scenes) < len(wanted) and t >= wanted[len(scenes)] - 1e-9:
-            scenes.append(scene)
-        live.on_estimate(float(col['x_hat'][k]), float(col['psi_hat'][k]))
-        live.on_slope_estimate(float(col['alpha_hat'][k]))
-        live.on_reference(float(col['x_r'][k]))
+        ns = round(t * 1e9)
+        scenes += live.on_state(ns, float(col['x'][k]), float(col['psi'][k]),
+                                float(col['delta'][k]))
+        scenes += live.on_slope(ns, float(col['alpha'][k]))
+        scenes += live.on_estimate(ns, float(col['x_hat'][k]), float(col['psi_hat'][k]))
+        scenes += live.on_slope_estimate(ns, float(col['alpha_hat'][k]))
+        scenes += live.on_reference(ns, float(col['x_r'][k]))
+    by_stamp = {s.stamp_ns: s for s in scenes}
+    scenes = [by_stamp[round(t * 1e9)] for t in instants]
     return scenes
 
 

@@ -18,6 +18,7 @@ at psi-hat, placed at x-hat, and a line along the estimated slope alpha-hat), ``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -325,13 +326,37 @@ def build_scene(
     )
 
 
-class LiveScene:
-    """Keeps the latest inputs and says when a scene is due (pure; the bridge feeds it).
+@dataclass
+class _Pending:
+    """A due scene waiting for the other inputs of its sample."""
 
-    A scene is due at the first ground-truth state of every ``scene_period_ns`` of sample
-    time (bins ``stamp // period``; 0: every sample), drawn with the latest slope, estimates
-    and reference received by then. A stamp earlier than the last one (a restarted
-    simulator) starts the path and the trail again.
+    stamp_ns: int
+    latest: Latest
+    contact: Vec3
+    trail: tuple[Vec3, ...]
+    missing: set[str]
+
+
+#: Inputs a scene waits for, besides the true state that makes it due.
+SCENE_INPUTS = ('slope', 'estimate', 'slope_estimate', 'reference')
+#: A scene still missing inputs this long [ns of sample time] after it fell due is drawn as
+#: it stands (e.g. no observer running).
+MAX_WAIT_NS = 500_000_000
+
+
+class LiveScene:
+    """Pairs the inputs of one sample into its scene (pure; the bridge feeds it).
+
+    A scene is due at the first true (or measured) state of every ``scene_period_ns`` of
+    sample time (bins ``stamp // period``; 0: every sample). It is drawn once the slope,
+    estimate, slope estimate and reference with the same stamp have arrived, as the controller
+    pairs its inputs, so the ghost shows psi-hat of that very sample; scenes come out in stamp
+    order. An input that skips the stamp (a lost message) fills in with its next value; an
+    input that does not come within :data:`MAX_WAIT_NS` of sample time (no observer running)
+    is drawn as it last was, or not at all. A stamp earlier than the last one (a restarted
+    simulator) starts the path again.
+
+    Every ``on_*`` method returns the scenes that became complete (usually none or one).
     """
 
     def __init__(self, geometry: Geometry, scene_period_ns: int) -> None:
@@ -341,33 +366,59 @@ class LiveScene:
         self.scene_period_ns = scene_period_ns
         self.latest = Latest()
         self.path = PathIntegrator()
+        self._stamps: dict[str, int] = {}  # input -> stamp of its latest value
+        self._pending: deque[_Pending] = deque()
         self._last_stamp: int | None = None
         self._last_bin: int | None = None
         self.restarts = 0
 
-    def on_state(self, stamp_ns: int, x: float, psi: float, delta: float) -> Scene | None:
-        """A true (or measured) state [m, rad, rad]; returns the scene when one is due."""
+    def _ready(self) -> list[Scene]:
+        """The scenes at the head of the queue that are complete or waited long enough."""
+        out = []
+        newest = self._last_stamp if self._last_stamp is not None else 0
+        while self._pending and (not self._pending[0].missing
+                                 or newest - self._pending[0].stamp_ns > MAX_WAIT_NS):
+            p = self._pending.popleft()
+            out.append(build_scene(p.stamp_ns, p.latest, p.contact, p.trail, self.geometry))
+        return out
+
+    def _input(self, name: str, stamp_ns: int, **values: float) -> list[Scene]:
+        for key, value in values.items():
+            setattr(self.latest, key, value)
+        self._stamps[name] = stamp_ns
+        for p in self._pending:
+            if name in p.missing and stamp_ns >= p.stamp_ns:
+                for key, value in values.items():
+                    setattr(p.latest, key, value)
+                p.missing.discard(name)
+        return self._ready()
+
+    def on_state(self, stamp_ns: int, x: float, psi: float, delta: float) -> list[Scene]:
+        """A true (or measured) state [m, rad, rad] stamped ``stamp_ns``."""
         if self._last_stamp is not None and stamp_ns < self._last_stamp:
             self.path = PathIntegrator()
             self._last_bin = None
+            self._pending.clear()
             self.restarts += 1
         self._last_stamp = stamp_ns
         self.latest.x, self.latest.psi, self.latest.delta = x, psi, delta
         contact = self.path.update(stamp_ns, x, delta, self.latest.alpha or 0.0)
         bin_ = stamp_ns // self.scene_period_ns if self.scene_period_ns else stamp_ns
-        if self._last_bin is not None and bin_ <= self._last_bin:
-            return None
-        self._last_bin = bin_
-        return build_scene(stamp_ns, self.latest, contact, tuple(self.path.trail), self.geometry)
+        if self._last_bin is None or bin_ > self._last_bin:
+            self._last_bin = bin_
+            missing = {n for n in SCENE_INPUTS if self._stamps.get(n) != stamp_ns}
+            self._pending.append(_Pending(stamp_ns, dataclasses.replace(self.latest), contact,
+                                          tuple(self.path.trail), missing))
+        return self._ready()
 
-    def on_slope(self, alpha: float) -> None:
-        self.latest.alpha = alpha
+    def on_slope(self, stamp_ns: int, alpha: float) -> list[Scene]:
+        return self._input('slope', stamp_ns, alpha=alpha)
 
-    def on_estimate(self, x_hat: float, psi_hat: float) -> None:
-        self.latest.x_hat, self.latest.psi_hat = x_hat, psi_hat
+    def on_estimate(self, stamp_ns: int, x_hat: float, psi_hat: float) -> list[Scene]:
+        return self._input('estimate', stamp_ns, x_hat=x_hat, psi_hat=psi_hat)
 
-    def on_slope_estimate(self, alpha_hat: float) -> None:
-        self.latest.alpha_hat = alpha_hat
+    def on_slope_estimate(self, stamp_ns: int, alpha_hat: float) -> list[Scene]:
+        return self._input('slope_estimate', stamp_ns, alpha_hat=alpha_hat)
 
-    def on_reference(self, x_ref: float) -> None:
-        self.latest.x_ref = x_ref
+    def on_reference(self, stamp_ns: int, x_ref: float) -> list[Scene]:
+        return self._input('reference', stamp_ns, x_ref=x_ref)
