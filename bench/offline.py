@@ -20,7 +20,6 @@ Run from the repository root::
 
 from __future__ import annotations
 
-import math
 import os
 import platform
 import sys
@@ -32,15 +31,11 @@ import scipy
 from scipy.integrate import solve_ivp
 
 from twsbr_core import kernels
-from twsbr_core.loop import (
-    FALL_PITCH,
-    build_controller,
-    build_observer,
-    build_plant,
-    build_reference,
-)
+from twsbr_core.loop import COLUMNS, ClosedLoop, build_controller, build_plant, build_reference
+from twsbr_core.models import make_model, merge_torques
+from twsbr_core.observer import AdaptiveObserver
+from twsbr_core.plant import PlantSimulator
 from twsbr_core.scenario import Scenario, load_scenario
-from twsbr_core.timebase import period_ns, time_from_ns
 from twsbr_offline.simulation import simulate
 
 SCENARIO = "paper_scenario_1"
@@ -69,71 +64,84 @@ class BaselineRun:
     rhs_calls: int
 
 
-def solve_ivp_loop(scenario: Scenario, duration: float) -> BaselineRun:
-    """The closed loop of ``simulate`` with solve_ivp for plant and observer, up to ``duration``.
+class SolveIvpPlant(PlantSimulator):
+    """The scenario's plant (model, slope, disturbance, noise), integrated by solve_ivp from
+    one sample to the next instead of fixed-step RK4 (``PlantModel.accelerations``: eq. (1))."""
 
-    Same order per sample as the core (measure, observer over the last interval, reference,
-    control, plant over the next interval), same integer-nanosecond sample times.
-    """
-    start = time.perf_counter()
-    plant = build_plant(scenario)
-    observer = build_observer(scenario)
-    reference = build_reference(scenario)
-    controller = build_controller(scenario)
-    step_ns = period_ns(scenario.control_rate)
-    period = time_from_ns(step_ns)
-    n_samples = int(math.floor(duration / period + 1e-9)) + 1
-    accelerations = plant.model.accelerations  # eq. (1): F + G u + d
-    slope, disturbance = plant.slope, plant.disturbance
-
-    z = observer.initial_state()  # [xh (6), Y (6), P, alpha-hat]
-    mc, gains, bounds = observer.model.constants, observer.gains, observer.config.bounds.as_array()
-    state = np.array(plant.state, dtype=float)
-    times = np.full(n_samples, np.nan)
-    states = np.full((n_samples, 6), np.nan)
-    control = (0.0, 0.0)
-    y_prev: tuple[float, float, float] | None = None
-    fell = False
     rhs_calls = 0
-    k = 0
-    for k in range(n_samples):
-        t = time_from_ns(k * step_ns)
-        plant.time, plant.state = t, state.tolist()
-        y = plant.measure(period)
-        if y_prev is not None:
-            interval = t - time_from_ns((k - 1) * step_ns)
-            dy = tuple((b - a) / interval for a, b in zip(y_prev, y))
-            u0, u1 = control
-            y0 = y_prev
 
-            def observer_rhs(tau: float, zz: np.ndarray, y0=y0, dy=dy, u0=u0, u1=u1) -> list:
-                out = np.empty(14)
-                kernels.observer_rhs(mc, gains, bounds, zz, tau, *y0, *dy, u0, u1, out)
-                return out
+    def advance(self, duration: float, c_left: float, c_right: float) -> None:
+        if duration <= 0:
+            return  # (the constructor's kernel load)
+        accelerations, slope, disturbance = self.model.accelerations, self.slope, self.disturbance
+        c_psi, c_delta = merge_torques(c_left, c_right)
 
-            sol = solve_ivp(observer_rhs, (0.0, interval), z, method="RK45", rtol=RTOL, atol=ATOL)
-            rhs_calls += sol.nfev
-            z = sol.y[:, -1]
-        y_prev = y
-        ref = reference.sample(t, float(z[13]))
-        command = controller.compute(tuple(z[:6].tolist()), float(z[13]), ref)
-        control = (command.c_psi, command.c_delta)
-        times[k], states[k] = t, state
-        if abs(state[1]) > FALL_PITCH or not np.isfinite(state).all():
-            fell = True
-            break
-        t_next = time_from_ns((k + 1) * step_ns)
-        c_psi, c_delta = command.c_psi, command.c_delta
-
-        def plant_rhs(tt: float, s: np.ndarray, c_psi=c_psi, c_delta=c_delta) -> list:
+        def rhs(tt: float, s: np.ndarray) -> list:
             acc = accelerations(s.tolist(), slope(tt), c_psi, c_delta, disturbance(tt))
             return [s[3], s[4], s[5], acc[0], acc[1], acc[2]]
 
-        sol = solve_ivp(plant_rhs, (t, t_next), state, method="RK45", rtol=RTOL, atol=ATOL)
-        rhs_calls += sol.nfev
-        state = sol.y[:, -1]
+        t0 = self.time
+        sol = solve_ivp(rhs, (t0, t0 + duration), self.state, rtol=RTOL, atol=ATOL)
+        self.rhs_calls += sol.nfev
+        self.state = sol.y[:, -1]
+        self.time = t0 + duration
+
+
+class SolveIvpObserver(AdaptiveObserver):
+    """Observer (7) with its right-hand side (``kernels.observer_rhs``) integrated by solve_ivp
+    over each interval (no P cap, no projection: the bare ODE)."""
+
+    rhs_calls = 0
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)
+        self.rhs_calls = 0  # the solves of the kernel load in the constructor do not count
+
+    def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
+        del steps
+        y_rate = kernels.measurement_rates(interval, y_prev, y)
+        gains = self.gains
+
+        def rhs(tau: float, z: np.ndarray) -> np.ndarray:
+            out = np.empty(z.shape[0])
+            kernels.observer_rhs(gains, z, tau, y_prev, y_rate, control, out)
+            return out
+
+        sol = solve_ivp(rhs, (0.0, interval), self._z, method="RK45", rtol=RTOL, atol=ATOL)
+        self.rhs_calls += sol.nfev
+        self._z = np.ascontiguousarray(sol.y[:, -1])
+
+
+def solve_ivp_loop(scenario: Scenario, duration: float) -> BaselineRun:
+    """The closed loop of ``simulate`` with solve_ivp for plant and observer, up to ``duration``.
+
+    :class:`twsbr_core.loop.ClosedLoop` itself (same phases, same integer-nanosecond sample
+    times, the same reference generator and controller), on the two solve_ivp parts above.
+    """
+    start = time.perf_counter()
+    scenario = scenario.with_overrides(duration=duration)
+    plant = build_plant(scenario, SolveIvpPlant)
+    observer = SolveIvpObserver(
+        make_model(scenario.control_model, scenario.robot), scenario.observer
+    )
+    loop = ClosedLoop(
+        plant,
+        observer,
+        build_reference(scenario),
+        build_controller(scenario),
+        scenario.control_rate,
+        scenario.duration,
+    )
+    rows = loop.run()
+    states = rows[
+        :, [COLUMNS.index(c) for c in ("x", "psi", "delta", "x_dot", "psi_dot", "delta_dot")]
+    ]
     return BaselineRun(
-        times[: k + 1], states[: k + 1], time.perf_counter() - start, fell, rhs_calls
+        rows[:, COLUMNS.index("t")],
+        states,
+        time.perf_counter() - start,
+        loop.fell,
+        plant.rhs_calls + observer.rhs_calls,
     )
 
 

@@ -15,10 +15,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .control import Command, ControllerConfig, limited_command
+from .control import ControlLaw, ControllerConfig, Request, state_tuple
 from .models import PlantModel
 from .observer import Estimate, ObserverConfig, SampledObserver, observer_matrices
 from .reference import ReferenceSample
+
+#: The LQR gain the kernels read (:attr:`LqrController.gains`): K (2x6) of u = -K (x - x_ref),
+#: u = (C_psi, C_delta) [N m], x in state order (SI).
+LQR = kernels.struct(("gain", np.float64, (2, 6)))
+
+#: The Luenberger observer's matrices the kernels read (:attr:`LinearObserver.gains`):
+#: A - L C (6x6), B (6x2), L (6x3) of x-hat' = (A - L C) x-hat + B u + L y.
+LINEAR_OBSERVER = kernels.struct(
+    ("a_lc", np.float64, (6, 6)), ("b", np.float64, (6, 2)), ("l", np.float64, (6, 3))
+)
 
 
 def linearize_at_upright(model: PlantModel) -> tuple[np.ndarray, np.ndarray]:
@@ -59,27 +69,33 @@ def lqr_gain(model: PlantModel, weights: LqrWeights = LqrWeights()) -> np.ndarra
     return np.linalg.solve(r, b.T @ x)
 
 
-class LqrController:
+class LqrController(ControlLaw):
     """u = -K (x-hat - x_ref) on the upright model; the wheel limit as for the other laws."""
 
     def __init__(
-        self, model: PlantModel, config: ControllerConfig | None = None,
+        self,
+        model: PlantModel,
+        config: ControllerConfig | None = None,
         weights: LqrWeights = LqrWeights(),
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.model = model
         self.config = config or ControllerConfig(law="lqr")
         self.gain = lqr_gain(model, weights)
-        self._gain = np.ascontiguousarray(self.gain, dtype=float)
-        kernels.warm_up()
+        self._gains = kernels.record(LQR, frozen=True, gain=self.gain)
+        self._load_kernels()
 
-    def compute(
+    @property
+    def gains(self) -> np.ndarray:
+        """The record ``kernels.lqr_command`` takes (:data:`LQR`)."""
+        return self._gains
+
+    def request(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
-    ) -> Command:
+    ) -> Request:
+        """Unlimited (C_psi, C_delta) [N m] (no sliding variables) for estimate ``state``."""
         del alpha_hat  # the baseline has no slope estimate
-        c_psi, c_delta = kernels.lqr_command(
-            self._gain, np.asarray(state, dtype=float), reference.as_vector()
-        )
-        return limited_command(c_psi, c_delta, (), self.config.torque_limit)
+        c_psi, c_delta = kernels.lqr_command(self._gains, state_tuple(state), reference.triples())
+        return c_psi, c_delta, ()
 
 
 def luenberger_gain(model: PlantModel, poles: Sequence[float]) -> np.ndarray:
@@ -102,36 +118,46 @@ class LinearObserver(SampledObserver):
     """
 
     def __init__(
-        self, model: PlantModel, config: ObserverConfig | None = None,
+        self,
+        model: PlantModel,
+        config: ObserverConfig | None = None,
         poles: Sequence[float] = (-8.0, -9.0, -10.0, -11.0, -12.0, -13.0),
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.model = model
         self.config = config or ObserverConfig()
         a, b = linearize_at_upright(model)
         l_gain = luenberger_gain(model, poles)
         _, _, c = observer_matrices(3)
-        self._a_lc = np.ascontiguousarray(a - l_gain @ c)
-        self._b = np.ascontiguousarray(b)
-        self._l = np.ascontiguousarray(l_gain)
+        self._gains = kernels.record(
+            LINEAR_OBSERVER, frozen=True, a_lc=a - l_gain @ c, b=b, l=l_gain
+        )
         self.reset()
-        kernels.warm_up()
+        self._load_kernels()
+
+    @property
+    def gains(self) -> np.ndarray:
+        """The record ``kernels.linear_observer_integrate`` takes (:data:`LINEAR_OBSERVER`)."""
+        return self._gains
 
     @property
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A - L C, B, L) of the observer ODE: shapes (6, 6), (6, 2), (6, 3)."""
-        return self._a_lc, self._b, self._l
+        gains = self._gains[0]
+        return gains["a_lc"], gains["b"], gains["l"]
+
+    def initial_state(self) -> np.ndarray:
+        """x-hat(0) [x, psi, delta, x', psi', delta'] (SI)."""
+        return np.array(self.config.initial_estimate, dtype=float)
 
     def _reset_state(self) -> None:
-        self._x = np.array(self.config.initial_estimate, dtype=float)
+        self._x = self.initial_state()
 
     def _state_vector(self) -> np.ndarray:
         return self._x
 
     def estimate(self) -> Estimate:
-        t = self._time if self._time is not None else math.nan
-        return Estimate(t, tuple(self._x.tolist()), 0.0, math.nan)
+        time = self.time
+        return Estimate(math.nan if time is None else time, tuple(self._x.tolist()), 0.0, math.nan)
 
     def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
-        kernels.linear_observer_integrate(
-            self._a_lc, self._b, self._l, self._x, interval, steps, *y_prev, *y, *control
-        )
+        kernels.linear_observer_integrate(self._gains, self._x, interval, steps, y_prev, y, control)

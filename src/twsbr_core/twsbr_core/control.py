@@ -15,11 +15,31 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernels
-from .models import PlantModel
-from .prolongation import ProlongationBounds
+from .models import MODEL_CONSTANTS, PlantModel
+from .prolongation import PROLONGATION_BOUNDS, ProlongationBounds
 from .reference import ReferenceSample
 
 LAWS = ("coupled", "paper", "lqr")
+
+#: The gains of the sliding-mode laws the kernels read (:attr:`SlidingModeController.gains`):
+#: the internal model and prolongation, k, epsilon, beta [1/s] and lambda [1/s] of (19)-(21),
+#: the coupled surface s = c1 e_x + c2 e_x' + c3 e_psi + e_psi' (c1 [rad/(m s)], c2 [rad/m],
+#: c3 [1/s]), and ``paper``: law (21)+(45) instead of the coupled one.
+SLIDING_MODE = kernels.struct(
+    ("model", MODEL_CONSTANTS),
+    ("bounds", PROLONGATION_BOUNDS),
+    ("k", np.float64),
+    ("epsilon", np.float64),
+    ("beta", np.float64),
+    ("lam", np.float64),
+    ("c1", np.float64),
+    ("c2", np.float64),
+    ("c3", np.float64),
+    ("paper", np.bool_),
+)
+
+#: What a law asks for before the wheel limit: (C_psi [N m], C_delta [N m], sliding values).
+Request = tuple[float, float, tuple[float, ...]]
 
 
 @dataclass(frozen=True)
@@ -125,7 +145,29 @@ def coupled_surface_coefficients(
     return k1 / scale, k2 / scale, k3 / scale
 
 
-class SlidingModeController:
+class ControlLaw:
+    """A law: :meth:`request` its torques, :meth:`compute` them wheel-limited (what the
+    controller node publishes; the closed loop runs the two as its phases 4 and 5)."""
+
+    config: ControllerConfig
+
+    def request(
+        self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
+    ) -> Request:
+        raise NotImplementedError
+
+    def compute(
+        self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
+    ) -> Command:
+        """The command for estimate ``state`` and ``alpha_hat``: :meth:`request`, wheel-limited."""
+        return limited_command(*self.request(state, alpha_hat, reference), self.config.torque_limit)
+
+    def _load_kernels(self) -> None:
+        """Compile (or load from numba's disk cache) the kernels now, not at the first sample."""
+        self.compute((0.0,) * 6, 0.0, ReferenceSample.at_rest(0.0))
+
+
+class SlidingModeController(ControlLaw):
     """Eq. (21)-type control with the paper's or the coupled sliding variable.
 
     The law itself is :func:`twsbr_core.kernels.sliding_mode_command` (paper: rows 1-2 of (21)
@@ -137,28 +179,45 @@ class SlidingModeController:
         self.model = model
         self.config = config or ControllerConfig()
         self.surface = coupled_surface_coefficients(model, self.config.sliding_poles)
-        self.law_code = kernels.LAW_PAPER if self.config.law == "paper" else kernels.LAW_COUPLED
-        self._gains = self.gains
-        self._surface = np.array(self.surface)
-        self._bounds = self.config.bounds.as_array()
-        kernels.warm_up()
+        cfg = self.config
+        c1, c2, c3 = self.surface
+        self._gains = kernels.record(
+            SLIDING_MODE,
+            frozen=True,
+            model=model.constants,
+            bounds=cfg.bounds.record,
+            k=cfg.k,
+            epsilon=cfg.epsilon,
+            beta=cfg.beta,
+            lam=cfg.lam,
+            c1=c1,
+            c2=c2,
+            c3=c3,
+            paper=cfg.law == "paper",
+        )
+        self._load_kernels()
 
     @property
     def gains(self) -> np.ndarray:
-        """[k, epsilon, beta, lambda, torque_limit], the vector the kernels take (``CG_*``)."""
-        cfg = self.config
-        return np.array([cfg.k, cfg.epsilon, cfg.beta, cfg.lam, cfg.torque_limit])
+        """The record ``kernels.sliding_mode_command`` takes (:data:`SLIDING_MODE`)."""
+        return self._gains
 
-    def compute(
+    def request(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
-    ) -> Command:
-        """Torques for estimate ``state`` (SI, state order) and ``alpha_hat`` [rad]."""
+    ) -> Request:
+        """Unlimited (C_psi, C_delta) [N m] and the sliding variables, for estimate ``state``
+        (SI, state order) and ``alpha_hat`` [rad]: paper (S_x, S_psi, S_delta) of (19),
+        coupled (s, S_delta)."""
         c_psi, c_delta, s0, s1, s2 = kernels.sliding_mode_command(
-            self.model.constants, self._gains, self._bounds, self._surface, self.law_code,
-            np.asarray(state, dtype=float), float(alpha_hat), reference.as_vector(),
-        )  # fmt: skip
-        sliding = (s0, s1, s2) if self.law_code == kernels.LAW_PAPER else (s0, s1)
-        return limited_command(c_psi, c_delta, sliding, self.config.torque_limit)
+            self._gains, state_tuple(state), float(alpha_hat), reference.triples()
+        )
+        return c_psi, c_delta, (s0, s1, s2) if self.config.law == "paper" else (s0, s1)
+
+
+def state_tuple(state: Sequence[float]) -> tuple[float, ...]:
+    """[x, psi, delta, x', psi', delta'] as the six floats the kernels take (SI)."""
+    x, psi, delta, x_dot, psi_dot, delta_dot = state
+    return float(x), float(psi), float(delta), float(x_dot), float(psi_dot), float(delta_dot)
 
 
 def limited_command(

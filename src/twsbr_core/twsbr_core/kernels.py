@@ -1,30 +1,43 @@
 """The numerical hot path, written once: eq. (1), the prolongation, observer (7), laws, RK4.
 
-Every algorithm that runs per sample is a function here, on floats and float64 arrays, and
-everything else calls it: the classes the ROS nodes use (:class:`~twsbr_core.models.PlantModel`,
-:class:`~twsbr_core.observer.AdaptiveObserver`, ...) and the offline/batch loop of
-:mod:`twsbr_offline.batch`, which runs the same functions for one robot or for thousands. So the
-graph, a single offline run and a Monte Carlo batch compute the same numbers.
+Every algorithm that runs per sample is a function here, on floats, tuples and numpy arrays,
+and everything else calls it: the classes the ROS nodes use (:class:`~twsbr_core.models.PlantModel`,
+:class:`~twsbr_core.observer.AdaptiveObserver`, ...) and the compiled closed loop of
+:mod:`twsbr_core.loop`, which :mod:`twsbr_offline.batch` runs for one robot or for thousands. So
+the graph, a single offline run and a Monte Carlo batch compute the same numbers.
 
 With numba installed the functions are compiled (nopython, IEEE semantics: no fastmath, so
 results do not depend on inlining) and cached on disk; without it, or with
 ``NUMBA_DISABLE_JIT=1``, the very same code runs as plain Python (slower, identical logic).
 
-Array layouts (constants below) are documented where each array is built: the model constants
-in :meth:`twsbr_core.models.PlantModel.constants`, the prolongation bounds in
-:meth:`twsbr_core.prolongation.ProlongationBounds.as_array`, the rest in :mod:`twsbr_offline.batch`.
+Named inputs
+------------
+Each kernel reads its parameters by name from a numpy structured record (``obs["theta"]``,
+``mc["g32"]``), never by position. The record's dtype is declared, and the record built, by
+the code that owns the numbers: the model's constants by :class:`~twsbr_core.models.PlantModel`
+(``MODEL_CONSTANTS``), the observer's gains by :class:`~twsbr_core.observer.AdaptiveObserver`,
+and so on; a kernel only knows the field names it uses. Tables of rows (slope changes,
+disturbance terms, moves) are structured arrays the same way. A batch stacks one record per
+robot into one array (numba indexes robot r in place), which is why records and not
+NamedTuples: the compiled speed is the same (bench/offline.py), a NamedTuple cannot be stored
+per robot in an array, and numba unboxes a 20-field NamedTuple no faster than a record scalar
+(2.3 against 0.4 us for a record array). :func:`record`, :func:`table` and :func:`stack` build
+them; :func:`fields` is how a kernel takes one. Fields are read by subscript, which numba
+compiles to a load at a fixed offset and plain Python (``NUMBA_DISABLE_JIT``) runs as is.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
 
 try:  # numba is optional: the kernels are valid Python either way.
     from numba import njit, prange
+    from numba.core import types as _numba_types
+    from numba.extending import overload as _overload
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only where numba is missing
@@ -44,91 +57,118 @@ def jit(function: Callable) -> Callable:
 
 
 # --------------------------------------------------------------------------------------------
-# Model constants, one float64 vector per (model, parameters): see PlantModel.constants.
-MC_KC2 = 0  # M_p^2 L^2 R^2, coefficient of cos^2 in B-bar [kg^2 m^4]
-MC_MW = 1  # R^2 x translational mass [kg m^2]
-MC_IB = 2  # body pitch inertia about the axle M_p L^2 + J_p [kg m^2]
-MC_A1 = 3  # f1 numerator coefficients
-MC_A2 = 4
-MC_A3 = 5
-MC_B2 = 6  # f2 numerator coefficients
-MC_B3 = 7
-MC_SIGMA = 8  # sign of f2's slope term (+1 paper, -1 derived)
-MC_G11_0 = 9
-MC_G11_C = 10
-MC_G21_C = 11
-MC_G21_SCALE = 12  # 2 (derived) or -2/R (paper)
-MC_G32 = 13  # g32 [rad/(s^2 N m)]
-MC_EQ_RATIO = 14  # (M_p + 2 M_r) R / (M_p L): sin(psi_eq) / sin(alpha) of the derived model
-MC_PHYSICAL = 15  # 1.0 for the derived model (closed-form equilibrium), 0.0 for the paper's
-MC_M_R = 16  # Table 1 values used by eq. (18)
-MC_R = 17
-MC_M_P = 18
-MC_L = 19
-N_MODEL_CONSTANTS = 20
+# Building the named inputs (plain Python: construction time, not per sample).
+def struct(*fields: tuple) -> np.dtype:
+    """The dtype of a kernel record: ``(name, type)`` or ``(name, type, shape)`` fields, aligned."""
+    return np.dtype(list(fields), align=True)
 
-# Prolongation bounds vector: see ProlongationBounds.as_array.
-PB_PSI, PB_PSI_DOT, PB_ALPHA, PB_MARGIN = 0, 1, 2, 3
 
-# Control laws, as integer codes.
-LAW_COUPLED, LAW_PAPER, LAW_LQR = 0, 1, 2
+def record(dtype: np.dtype, *, frozen: bool = False, **fields: Any) -> np.ndarray:
+    """A kernel record of ``dtype`` with every field given by name: a structured array of one
+    element, which numba unboxes as fast as a float array (0.3-0.5 us a call, where a record
+    scalar or an np.recarray takes 2-4 us, measured for issue 12). A kernel takes it with
+    :func:`fields`, and writes a field in place (the observers' sampling bookkeeping).
+    ``frozen``: read-only from Python (constants). In Python read a field as
+    ``rec[0]["name"]``, as the kernels do.
+
+    Raises:
+        ValueError: if a field is missing or unknown.
+    """
+    names = set(dtype.names or ())
+    if set(fields) != names:
+        missing, unknown = sorted(names - set(fields)), sorted(set(fields) - names)
+        raise ValueError(f"record fields: missing {missing}, unknown {unknown}")
+    out = np.zeros(1, dtype)
+    for name, value in fields.items():
+        out[name] = value
+    out.setflags(write=not frozen)
+    return out
+
+
+def table(dtype: np.dtype, rows: Iterable[tuple]) -> np.ndarray:
+    """Rows (tuples in the order of ``dtype``'s fields) as a kernel table, shape (n,)."""
+    return np.array(list(rows), dtype=dtype)
+
+
+def stack(records: Iterable[np.ndarray]) -> np.ndarray:
+    """Records of one dtype (one per robot) as one array, shape (n,), robot r's at [r]."""
+    return np.concatenate(list(records))
+
+
+def fields(record: Any) -> Any:
+    """The record a kernel reads: ``record`` itself, or the one element of a record array.
+
+    The classes hand their records over as one-element arrays (:func:`record`), the compiled
+    loop as elements of its per-robot arrays; every kernel that takes a record starts with
+    ``x = fields(x)``, so both work.
+    """
+    return record[0] if isinstance(record, np.ndarray) else record
+
+
+if HAVE_NUMBA:
+
+    @_overload(fields)
+    def _fields(record):  # noqa: ANN001, ANN202 - numba matches the implementations' signatures
+        if isinstance(record, _numba_types.Array):
+            return lambda record: record[0]
+        return lambda record: record
 
 
 # --------------------------------------------------------------------------------------------
-# Eq. (1).
+# Eq. (1). ``mc``: the model's constants (models.MODEL_CONSTANTS).
 @jit
-def model_terms(
-    mc: np.ndarray, psi: float, psi_dot: float, alpha: float
-) -> tuple[float, float, float, float, float]:
+def model_terms(mc: Any, psi: float, psi_dot: float, alpha: float) -> tuple[float, ...]:
     """(f1, f2, g11, g21, g32) of eq. (1); see PlantModel.terms for units."""
+    mc = fields(mc)
     c = math.cos(psi + alpha)
     s = math.sin(psi + alpha)
     sp = math.sin(psi)
     sa = math.sin(alpha)
-    kc2 = mc[MC_KC2]
-    inv_b = 1.0 / (kc2 * c * c - mc[MC_MW] * mc[MC_IB])
+    kc2 = mc["kc2"]
+    inv_b = 1.0 / (kc2 * c * c - mc["m_w"] * mc["i_b"])
     w2 = psi_dot * psi_dot
-    f1 = (mc[MC_A1] * sp * c + mc[MC_A2] * sa - mc[MC_A3] * w2 * s) * inv_b
-    f2 = (kc2 * w2 * s * c - mc[MC_B2] * sp + mc[MC_SIGMA] * mc[MC_B3] * sa * c) * inv_b
-    g11 = -2.0 * (mc[MC_G11_0] + mc[MC_G11_C] * c) * inv_b
-    g21 = mc[MC_G21_SCALE] * (mc[MC_G21_C] * c + mc[MC_MW]) * inv_b
-    return f1, f2, g11, g21, mc[MC_G32]
+    f1 = (mc["a1"] * sp * c + mc["a2"] * sa - mc["a3"] * w2 * s) * inv_b
+    f2 = (kc2 * w2 * s * c - mc["b2"] * sp + mc["sigma"] * mc["b3"] * sa * c) * inv_b
+    g11 = -2.0 * (mc["g11_0"] + mc["g11_c"] * c) * inv_b
+    g21 = mc["g21_scale"] * (mc["g21_c"] * c + mc["m_w"]) * inv_b
+    return f1, f2, g11, g21, mc["g32"]
 
 
 @jit
 def model_terms_and_alpha_terms(
-    mc: np.ndarray, psi: float, psi_dot: float, alpha: float
+    mc: Any, psi: float, psi_dot: float, alpha: float
 ) -> tuple[float, ...]:
     """(f1, f2, g11, g21, g32, df1, df2, dg11, dg21): eq. (1) and analytic d/dalpha.
 
     Each entry is N / B-bar, so d/dalpha = (N' - N B-bar' / B-bar) / B-bar.
     """
+    mc = fields(mc)
     c = math.cos(psi + alpha)
     s = math.sin(psi + alpha)
     sp = math.sin(psi)
     sa = math.sin(alpha)
     ca = math.cos(alpha)
-    kc2 = mc[MC_KC2]
-    a1, a2, a3 = mc[MC_A1], mc[MC_A2], mc[MC_A3]
-    b2, b3, sigma = mc[MC_B2], mc[MC_B3], mc[MC_SIGMA]
-    inv_b = 1.0 / (kc2 * c * c - mc[MC_MW] * mc[MC_IB])
+    kc2 = mc["kc2"]
+    a1, a2, a3 = mc["a1"], mc["a2"], mc["a3"]
+    b2, b3, sigma = mc["b2"], mc["b3"], mc["sigma"]
+    inv_b = 1.0 / (kc2 * c * c - mc["m_w"] * mc["i_b"])
     rel_db = -2.0 * kc2 * c * s * inv_b  # B-bar' / B-bar
     w2 = psi_dot * psi_dot
     n1 = a1 * sp * c + a2 * sa - a3 * w2 * s
     dn1 = -a1 * sp * s + a2 * ca - a3 * w2 * c
     n2 = kc2 * w2 * s * c - b2 * sp + sigma * b3 * sa * c
     dn2 = kc2 * w2 * (c * c - s * s) + sigma * b3 * (ca * c - sa * s)
-    n11 = -2.0 * (mc[MC_G11_0] + mc[MC_G11_C] * c)
-    dn11 = 2.0 * mc[MC_G11_C] * s
-    scale = mc[MC_G21_SCALE]
-    n21 = scale * (mc[MC_G21_C] * c + mc[MC_MW])
-    dn21 = -scale * mc[MC_G21_C] * s
+    n11 = -2.0 * (mc["g11_0"] + mc["g11_c"] * c)
+    dn11 = 2.0 * mc["g11_c"] * s
+    scale = mc["g21_scale"]
+    n21 = scale * (mc["g21_c"] * c + mc["m_w"])
+    dn21 = -scale * mc["g21_c"] * s
     return (
         n1 * inv_b,
         n2 * inv_b,
         n11 * inv_b,
         n21 * inv_b,
-        mc[MC_G32],
+        mc["g32"],
         (dn1 - n1 * rel_db) * inv_b,
         (dn2 - n2 * rel_db) * inv_b,
         (dn11 - n11 * rel_db) * inv_b,
@@ -137,28 +177,31 @@ def model_terms_and_alpha_terms(
 
 
 @jit
-def static_residual(mc: np.ndarray, psi: float, alpha: float) -> float:
+def static_residual(mc: Any, psi: float, alpha: float) -> float:
     """f1 g21 - f2 g11 at rest: zero where one C_psi holds both rows of eq. (1)."""
+    mc = fields(mc)
     f1, f2, g11, g21, _ = model_terms(mc, psi, 0.0, alpha)
     return f1 * g21 - f2 * g11
 
 
 @jit
-def derived_equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
+def derived_equilibrium_pitch(mc: Any, alpha: float) -> float:
     """Closed form of the derived model: M_p g L sin(psi) = (M_p + 2 M_r) g R sin(alpha)."""
-    ratio = mc[MC_EQ_RATIO] * math.sin(alpha)
+    mc = fields(mc)
+    ratio = mc["eq_ratio"] * math.sin(alpha)
     return math.asin(max(-1.0, min(1.0, ratio)))
 
 
 @jit
-def equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
+def equilibrium_pitch(mc: Any, alpha: float) -> float:
     """Exact static equilibrium pitch [rad] on slope ``alpha`` [rad]; NaN if not bracketed.
 
     The derived model has a closed form; the paper's is found by bisection of
     :func:`static_residual` on +-0.5 rad around the derived one, to 1e-14 rad.
     """
+    mc = fields(mc)
     guess = derived_equilibrium_pitch(mc, alpha)
-    if mc[MC_PHYSICAL] > 0.5:
+    if mc["closed_form"]:
         return guess
     lo, hi = guess - 0.5, guess + 0.5
     f_lo = static_residual(mc, lo, alpha)
@@ -184,16 +227,17 @@ def equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
 
 
 @jit
-def paper_equilibrium_pitch(mc: np.ndarray, alpha: float) -> float:
+def paper_equilibrium_pitch(mc: Any, alpha: float) -> float:
     """psi_eq of eq. (18) [rad], as printed (after [31])."""
-    r = mc[MC_R]
+    mc = fields(mc)
+    r = mc["R"]
     sa = math.sin(alpha)
-    first = math.acos(-mc[MC_M_R] * r * sa / mc[MC_M_P])
-    return first - math.acos(r * sa / math.sqrt(r * r * sa * sa + mc[MC_L] * mc[MC_L]))
+    first = math.acos(-mc["M_r"] * r * sa / mc["M_p"])
+    return first - math.acos(r * sa / math.sqrt(r * r * sa * sa + mc["L"] * mc["L"]))
 
 
 # --------------------------------------------------------------------------------------------
-# Section 3: Lipschitz prolongation.
+# Section 3: Lipschitz prolongation. ``bounds``: prolongation.PROLONGATION_BOUNDS.
 @jit
 def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float, float]:
     """(sigma(value), d sigma / d value): identity inside bound - margin, tanh knee beyond (C^2)."""
@@ -207,12 +251,13 @@ def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float,
 
 @jit
 def saturate(
-    bounds: np.ndarray, psi: float, psi_dot: float, alpha: float
+    bounds: Any, psi: float, psi_dot: float, alpha: float
 ) -> tuple[float, float, float, float]:
     """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
-    margin = bounds[PB_MARGIN]
+    bounds = fields(bounds)
+    margin = bounds["margin"]
     knee = 1.0 - margin
-    b_psi, b_w, b_alpha = bounds[PB_PSI], bounds[PB_PSI_DOT], bounds[PB_ALPHA]
+    b_psi, b_w, b_alpha = bounds["psi"], bounds["psi_dot"], bounds["alpha"]
     if abs(psi) <= knee * b_psi and abs(psi_dot) <= knee * b_w and abs(alpha) <= knee * b_alpha:
         return psi, psi_dot, alpha, 1.0  # inside X x Theta: the identity
     psi_s, _ = smooth_saturation(psi, b_psi, margin * b_psi)
@@ -222,13 +267,14 @@ def saturate(
 
 
 # --------------------------------------------------------------------------------------------
-# Time-varying inputs of the plant: alpha(t) and d(t).
+# Time-varying inputs of the plant: alpha(t) and d(t) (tables: plant.SLOPE_CHANGE, SINUSOID).
 @jit
-def slope_at(initial: float, changes: np.ndarray, time: float) -> float:
-    """alpha(time) [rad]; ``changes`` rows are (time [s], value [rad], duration [s]), sorted."""
+def slope_at(initial: float, changes: Any, time: float) -> float:
+    """alpha(time) [rad] from ``initial`` and the ``changes`` (sorted by time)."""
     value = initial
     for i in range(changes.shape[0]):
-        start, target, duration = changes[i, 0], changes[i, 1], changes[i, 2]
+        change = changes[i]
+        start, target, duration = change["time"], change["value"], change["duration"]
         if time < start:
             break
         if duration > 0 and time < start + duration:
@@ -238,10 +284,10 @@ def slope_at(initial: float, changes: np.ndarray, time: float) -> float:
 
 
 @jit
-def slope_is_constant(changes: np.ndarray, start: float, stop: float) -> bool:
+def slope_is_constant(changes: Any, start: float, stop: float) -> bool:
     """True if no change of ``changes`` moves alpha on [start, stop] [s]."""
     for i in range(changes.shape[0]):
-        time, duration = changes[i, 0], changes[i, 2]
+        time, duration = changes[i]["time"], changes[i]["duration"]
         if duration == 0.0:
             if start < time <= stop:
                 return False
@@ -251,17 +297,17 @@ def slope_is_constant(changes: np.ndarray, start: float, stop: float) -> bool:
 
 
 @jit
-def disturbance_at(terms: np.ndarray, time: float) -> tuple[float, float, float]:
-    """d(t) of eq. (1); ``terms`` rows are (channel, amplitude, frequency [rad/s], phase [rad])."""
+def disturbance_at(terms: Any, time: float) -> tuple[float, float, float]:
+    """d(t) of eq. (1): the sum of the sinusoids ``terms`` on their channels (x, psi, delta)."""
     d0 = 0.0
     d1 = 0.0
     d2 = 0.0
     for i in range(terms.shape[0]):
-        value = terms[i, 1] * math.sin(terms[i, 2] * time + terms[i, 3])
-        channel = int(terms[i, 0])
-        if channel == 0:
+        term = terms[i]
+        value = term["amplitude"] * math.sin(term["frequency"] * time + term["phase"])
+        if term["channel"] == 0:
             d0 += value
-        elif channel == 1:
+        elif term["channel"] == 1:
             d1 += value
         else:
             d2 += value
@@ -269,10 +315,10 @@ def disturbance_at(terms: np.ndarray, time: float) -> tuple[float, float, float]
 
 
 # --------------------------------------------------------------------------------------------
-# The plant: eq. (1) + d(t), RK4 at a fixed step under held wheel torques.
+# The plant: eq. (1) + d(t), RK4 at a fixed step. ``plant``: plant.PLANT.
 @jit
 def _accelerations(
-    mc: np.ndarray,
+    mc: Any,
     psi: float,
     psi_dot: float,
     alpha: float,
@@ -288,28 +334,31 @@ def _accelerations(
 
 @jit
 def plant_advance(
-    mc: np.ndarray,
+    plant: Any,
     state: np.ndarray,
     t0: float,
     duration: float,
     c_left: float,
     c_right: float,
-    max_step: float,
-    slope_initial: float,
-    slope_changes: np.ndarray,
-    disturbance: np.ndarray,
+    slope_changes: Any,
+    disturbance: Any,
 ) -> None:
     """Integrate eq. (1) in place over ``duration`` [s] from ``t0`` with (C_L, C_R) held.
 
-    RK4 with ``ceil(duration / max_step)`` equal steps, written out on the six scalars
-    (x1' = x2 makes half of each stage trivial).
+    RK4 with ``ceil(duration / plant["step"])`` equal steps, written out on the six scalars
+    (x1' = x2 makes half of each stage trivial). The wheel torques enter through (C_psi,
+    C_delta) once per interval: an actuator model (a torque lag or a torque-speed curve,
+    see :mod:`twsbr_core.loop`) would evaluate them per step here instead.
     """
+    plant = fields(plant)
     if duration <= 0:
         return
+    mc = plant["model"]
     c_psi = 0.5 * (c_left + c_right)  # merge_torques
     c_delta = 0.5 * (c_right - c_left)
-    steps = max(1, math.ceil(duration / max_step - 1e-9))
+    steps = max(1, math.ceil(duration / plant["step"] - 1e-9))
     h = duration / steps
+    slope_initial = plant["slope_initial"]
     constant = slope_is_constant(slope_changes, t0, t0 + duration)
     a_end = slope_at(slope_initial, slope_changes, t0)
     d_end0, d_end1, d_end2 = disturbance_at(disturbance, t0)
@@ -353,39 +402,91 @@ def plant_advance(
 
 
 # --------------------------------------------------------------------------------------------
-# Observer (7): z = [xh (6), Y (6), P, rho-hat]; gains vector og = [theta, k, l1, l2, p_max].
-OG_THETA, OG_K, OG_L1, OG_L2, OG_P_MAX = 0, 1, 2, 3, 4
+# The sampled observers' bookkeeping. ``sampling``: observer.SAMPLING; y = (x, psi, delta).
+@jit
+def take_measurement(
+    sampling: Any, estimate: np.ndarray, time: float, y: tuple[float, float, float]
+) -> tuple[float, int, tuple[float, float, float]]:
+    """Take in measurement ``y`` at ``time`` [s]: (interval [s], RK4 steps, previous y).
+
+    The first measurement only sets the time origin (0 steps); with
+    ``sampling["start_at_measurement"]`` it also becomes the position estimate (the first three
+    entries of ``estimate``, both observers' state order). Later ones return the interval
+    since the previous measurement, to integrate in ``ceil(interval / max_substep)`` steps
+    (0 steps for a repeated time). The caller checks that time does not go backwards.
+    """
+    sampling = fields(sampling)
+    y_prev = (sampling["y_x"], sampling["y_psi"], sampling["y_delta"])
+    first = not sampling["started"]
+    interval = time - sampling["time"]
+    sampling["started"] = True
+    sampling["time"] = time
+    sampling["y_x"], sampling["y_psi"], sampling["y_delta"] = y
+    if first:
+        if sampling["start_at_measurement"]:
+            estimate[0], estimate[1], estimate[2] = y
+        return 0.0, 0, y
+    steps = 0
+    if interval > 0:
+        steps = max(1, math.ceil(interval / sampling["max_substep"] - 1e-9))
+    return interval, steps, y_prev
 
 
 @jit
 def measurement_rates(
-    interval: float, yp0: float, yp1: float, yp2: float, y0: float, y1: float, y2: float
+    interval: float, y_prev: tuple[float, float, float], y: tuple[float, float, float]
 ) -> tuple[float, float, float]:
     """dy/dt of y linear between two samples ``interval`` [s] apart (first-order hold)."""
-    return (y0 - yp0) / interval, (y1 - yp1) / interval, (y2 - yp2) / interval
+    return (
+        (y[0] - y_prev[0]) / interval,
+        (y[1] - y_prev[1]) / interval,
+        (y[2] - y_prev[2]) / interval,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Observer (7). ``obs``: observer.ADAPTIVE_OBSERVER (model, bounds, theta, k, l1, l2, p_max).
+# Its state z = [xh (6, state order), Y (6), P, rho-hat] is laid out here and only here.
+ADAPTIVE_STATE_SIZE = 14
+
+
+def adaptive_observer_state(
+    initial_estimate: tuple[float, ...], p0: float, initial_alpha: float
+) -> np.ndarray:
+    """z(0) = [xh(0) (6), Y(0) = 0 (6), P(0), rho-hat(0)] (SI)."""
+    return np.array([*initial_estimate, *(0.0,) * 6, p0, initial_alpha])
+
+
+@jit
+def adaptive_observer_estimate(z: np.ndarray) -> tuple[tuple[float, ...], float, float]:
+    """(xh (x, psi, delta, x', psi', delta'), alpha-hat [rad], P) of observer state ``z``."""
+    return (z[0], z[1], z[2], z[3], z[4], z[5]), z[13], z[12]
 
 
 @jit
 def observer_rhs(
-    mc: np.ndarray,
-    og: np.ndarray,
-    bounds: np.ndarray,
+    obs: Any,
     z: np.ndarray,
     tau: float,
-    y0: float,
-    y1: float,
-    y2: float,
-    dy0: float,
-    dy1: float,
-    dy2: float,
-    u0: float,
-    u1: float,
+    y_start: tuple[float, float, float],
+    y_rate: tuple[float, float, float],
+    u: tuple[float, float],
     out: np.ndarray,
 ) -> None:
-    """Right-hand side of (7) written out for S^-1 C^T = [l1 I; l2 I], K = k I, into ``out``."""
-    theta, k, l1, l2 = og[OG_THETA], og[OG_K], og[OG_L1], og[OG_L2]
-    psi_s, w_s, rho_s, d_rho = saturate(bounds, z[1], z[4], z[13])
-    f1, f2, g11, g21, g32, df1, df2, dg11, dg21 = model_terms_and_alpha_terms(mc, psi_s, w_s, rho_s)
+    """Right-hand side of (7) written out for S^-1 C^T = [l1 I; l2 I], K = k I, into ``out``.
+
+    y(tau) = y_start + y_rate tau (the measurement, linear between two samples); u = (C_psi,
+    C_delta) held.
+    """
+    obs = fields(obs)
+    theta, k, l1, l2 = obs["theta"], obs["k"], obs["l1"], obs["l2"]
+    y0, y1, y2 = y_start
+    dy0, dy1, dy2 = y_rate
+    u0, u1 = u
+    psi_s, w_s, rho_s, d_rho = saturate(obs["bounds"], z[1], z[4], z[13])
+    f1, f2, g11, g21, g32, df1, df2, dg11, dg21 = model_terms_and_alpha_terms(
+        obs["model"], psi_s, w_s, rho_s
+    )
     # Output error C x~ = xh1 - y(t), y linear between the two samples; times K.
     e0 = k * (z[0] - (y0 + dy0 * tau))
     e1 = k * (z[1] - (y1 + dy1 * tau))
@@ -411,30 +512,24 @@ def observer_rhs(
 
 @jit
 def adaptive_observer_integrate(
-    mc: np.ndarray,
-    og: np.ndarray,
-    bounds: np.ndarray,
+    obs: Any,
     z: np.ndarray,
     interval: float,
     steps: int,
-    yp0: float,
-    yp1: float,
-    yp2: float,
-    y0: float,
-    y1: float,
-    y2: float,
-    u0: float,
-    u1: float,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    u: tuple[float, float],
 ) -> None:
     """Advance observer (7) in place over ``interval`` [s] in ``steps`` RK4 substeps.
 
-    y goes linearly from the previous sample (yp*) to this one (y*); u = (C_psi, C_delta) is
-    held. After each substep P is capped at p_max and alpha-hat projected on Theta.
+    y goes linearly from the previous sample ``y_prev`` to this one ``y``; u = (C_psi,
+    C_delta) is held. After each substep P is capped at p_max and alpha-hat projected on Theta.
     """
+    obs = fields(obs)
     h = interval / steps
-    dy0, dy1, dy2 = measurement_rates(interval, yp0, yp1, yp2, y0, y1, y2)
-    alpha_bound = bounds[PB_ALPHA]
-    p_max = og[OG_P_MAX]
+    dy = measurement_rates(interval, y_prev, y)
+    alpha_bound = obs["bounds"]["alpha"]
+    p_max = obs["p_max"]
     n = z.shape[0]
     k1 = np.empty(n)
     k2 = np.empty(n)
@@ -445,16 +540,16 @@ def adaptive_observer_integrate(
     h6 = h / 6.0
     for i in range(steps):
         tau = i * h
-        observer_rhs(mc, og, bounds, z, tau, yp0, yp1, yp2, dy0, dy1, dy2, u0, u1, k1)
+        observer_rhs(obs, z, tau, y_prev, dy, u, k1)
         for j in range(n):
             stage[j] = z[j] + hh * k1[j]
-        observer_rhs(mc, og, bounds, stage, tau + hh, yp0, yp1, yp2, dy0, dy1, dy2, u0, u1, k2)
+        observer_rhs(obs, stage, tau + hh, y_prev, dy, u, k2)
         for j in range(n):
             stage[j] = z[j] + hh * k2[j]
-        observer_rhs(mc, og, bounds, stage, tau + hh, yp0, yp1, yp2, dy0, dy1, dy2, u0, u1, k3)
+        observer_rhs(obs, stage, tau + hh, y_prev, dy, u, k3)
         for j in range(n):
             stage[j] = z[j] + h * k3[j]
-        observer_rhs(mc, og, bounds, stage, tau + h, yp0, yp1, yp2, dy0, dy1, dy2, u0, u1, k4)
+        observer_rhs(obs, stage, tau + h, y_prev, dy, u, k4)
         for j in range(n):
             z[j] = z[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         # Safeguards (see ObserverConfig): P in (0, p_max], alpha-hat projected on Theta.
@@ -462,6 +557,8 @@ def adaptive_observer_integrate(
         z[13] = max(-alpha_bound, min(alpha_bound, z[13]))
 
 
+# --------------------------------------------------------------------------------------------
+# The baseline's Luenberger observer. ``lin``: baseline.LINEAR_OBSERVER (a_lc, b, l).
 @jit
 def _linear_rhs(
     a_lc: np.ndarray,
@@ -483,24 +580,21 @@ def _linear_rhs(
 
 @jit
 def linear_observer_integrate(
-    a_lc: np.ndarray,
-    b: np.ndarray,
-    l_gain: np.ndarray,
+    lin: Any,
     x: np.ndarray,
     interval: float,
     steps: int,
-    yp0: float,
-    yp1: float,
-    yp2: float,
-    y0: float,
-    y1: float,
-    y2: float,
-    u0: float,
-    u1: float,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    u: tuple[float, float],
 ) -> None:
     """Advance the Luenberger observer in place, discretized like observer (7)."""
+    lin = fields(lin)
+    a_lc, b, l_gain = lin["a_lc"], lin["b"], lin["l"]
     h = interval / steps
-    dy0, dy1, dy2 = measurement_rates(interval, yp0, yp1, yp2, y0, y1, y2)
+    yp0, yp1, yp2 = y_prev
+    dy0, dy1, dy2 = measurement_rates(interval, y_prev, y)
+    u0, u1 = u
     bu = np.empty(6)
     for i in range(6):
         bu[i] = b[i, 0] * u0 + b[i, 1] * u1
@@ -531,7 +625,8 @@ def linear_observer_integrate(
 
 
 # --------------------------------------------------------------------------------------------
-# References: trapezoidal moves (rows: start [s], distance, max speed, max acceleration).
+# References: trapezoidal moves (table: reference.MOVE). ``ref``: reference.REFERENCE.
+# A reference sample is three (value, rate, acceleration) triples: x_r, psi_ref, delta_r.
 @jit
 def move_shape(
     distance: float, max_speed: float, max_acceleration: float
@@ -570,11 +665,14 @@ def move_sample(
 
 
 @jit
-def profile_sample(initial: float, moves: np.ndarray, time: float) -> tuple[float, float, float]:
+def profile_sample(initial: float, moves: Any, time: float) -> tuple[float, float, float]:
     """(value, rate, acceleration) of ``initial`` plus the sum of ``moves`` at ``time`` [s]."""
     position, velocity, acceleration = initial, 0.0, 0.0
     for i in range(moves.shape[0]):
-        p, v, a = move_sample(moves[i, 0], moves[i, 1], moves[i, 2], moves[i, 3], time)
+        move = moves[i]
+        p, v, a = move_sample(
+            move["start"], move["distance"], move["max_speed"], move["max_acceleration"], time
+        )
         position += p
         velocity += v
         acceleration += a
@@ -582,40 +680,31 @@ def profile_sample(initial: float, moves: np.ndarray, time: float) -> tuple[floa
 
 
 @jit
-def psi_reference(mc: np.ndarray, paper_mode: bool, alpha_limit: float, alpha_hat: float) -> float:
+def psi_reference(ref: Any, alpha_hat: float) -> float:
     """psi_ref [rad]: equilibrium at alpha-hat clamped to +-alpha_limit, exact or eq. (18)."""
-    alpha = max(-alpha_limit, min(alpha_limit, alpha_hat))
-    if paper_mode:
-        return paper_equilibrium_pitch(mc, alpha)
-    return equilibrium_pitch(mc, alpha)
+    ref = fields(ref)
+    alpha = max(-ref["alpha_limit"], min(ref["alpha_limit"], alpha_hat))
+    if ref["paper_mode"]:
+        return paper_equilibrium_pitch(ref["model"], alpha)
+    return equilibrium_pitch(ref["model"], alpha)
 
 
 @jit
 def reference_sample(
-    mc: np.ndarray,
-    paper_mode: bool,
-    alpha_limit: float,
-    x_initial: np.ndarray,
-    x_moves: np.ndarray,
-    d_initial: np.ndarray,
-    d_moves: np.ndarray,
-    time: float,
-    alpha_hat: float,
-    out: np.ndarray,
-) -> None:
-    """Fill ``out`` (9) with (x_r, x_r', x_r'', psi_ref, 0, 0, delta_r, delta_r', delta_r'')."""
-    out[0], out[1], out[2] = profile_sample(x_initial, x_moves, time)
-    out[3] = psi_reference(mc, paper_mode, alpha_limit, alpha_hat)
-    out[4] = 0.0
-    out[5] = 0.0
-    out[6], out[7], out[8] = profile_sample(d_initial, d_moves, time)
+    ref: Any, x_moves: Any, delta_moves: Any, time: float, alpha_hat: float
+) -> tuple[tuple[float, float, float], ...]:
+    """((x_r, x_r', x_r''), (psi_ref, 0, 0), (delta_r, delta_r', delta_r'')) at ``time`` [s]."""
+    ref = fields(ref)
+    return (
+        profile_sample(ref["x_initial"], x_moves, time),
+        (psi_reference(ref, alpha_hat), 0.0, 0.0),
+        profile_sample(ref["delta_initial"], delta_moves, time),
+    )
 
 
 # --------------------------------------------------------------------------------------------
-# Control laws. Gains vector cg = [k, epsilon, beta, lambda, torque_limit].
-CG_K, CG_EPS, CG_BETA, CG_LAM, CG_LIMIT = 0, 1, 2, 3, 4
-
-
+# Control laws. ``ctrl``: control.SLIDING_MODE; ``lqr``: baseline.LQR; ``state`` in state
+# order; ``ref`` a reference sample (three triples, above).
 @jit
 def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
     """Boundary-layer reaching term k s / (|s| + eps) + beta s of (21)."""
@@ -624,57 +713,58 @@ def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
 
 @jit
 def sliding_mode_command(
-    mc: np.ndarray,
-    cg: np.ndarray,
-    bounds: np.ndarray,
-    surface: np.ndarray,
-    law: int,
-    state: np.ndarray,
-    alpha_hat: float,
-    ref: np.ndarray,
+    ctrl: Any, state: Any, alpha_hat: float, ref: Any
 ) -> tuple[float, float, float, float, float]:
     """(C_psi, C_delta, s0, s1, s2) of the paper law (21)+(45) or the coupled law, unlimited.
 
     Sliding values: paper (S_x, S_psi, S_delta) of (19); coupled (s, S_delta, NaN).
     """
-    k, eps, beta, lam = cg[CG_K], cg[CG_EPS], cg[CG_BETA], cg[CG_LAM]
-    psi_s, w_s, alpha_s, _ = saturate(bounds, state[1], state[4], alpha_hat)
-    f1, f2, g11, g21, g32 = model_terms(mc, psi_s, w_s, alpha_s)
+    ctrl = fields(ctrl)
+    k, eps, beta, lam = ctrl["k"], ctrl["epsilon"], ctrl["beta"], ctrl["lam"]
+    x, psi, delta = state[0], state[1], state[2]
+    x_dot, psi_dot, delta_dot = state[3], state[4], state[5]
+    (x_r, x_r_dot, x_r_ddot), (psi_r, psi_r_dot, psi_r_ddot), (d_r, d_r_dot, d_r_ddot) = ref
+    psi_s, w_s, alpha_s, _ = saturate(ctrl["bounds"], psi, psi_dot, alpha_hat)
+    f1, f2, g11, g21, g32 = model_terms(ctrl["model"], psi_s, w_s, alpha_s)
     # Yaw channel, eq. (19)-(21) row 3 (F3 = 0): both laws.
-    e_d = ref[6] - state[2]
-    e_d_dot = ref[7] - state[5]
+    e_d = d_r - delta
+    e_d_dot = d_r_dot - delta_dot
     s_delta = lam * e_d + e_d_dot
-    c_delta = (ref[8] + lam * e_d_dot + reaching(s_delta, k, eps, beta)) / g32
-    if law == LAW_PAPER:
+    c_delta = (d_r_ddot + lam * e_d_dot + reaching(s_delta, k, eps, beta)) / g32
+    if ctrl["paper"]:
         # Rows 1-2 of (21) through the generalized inverse (45): one torque, two channels.
-        e_x = ref[0] - state[0]
-        e_x_dot = ref[1] - state[3]
+        e_x = x_r - x
+        e_x_dot = x_r_dot - x_dot
         s_x = lam * e_x + e_x_dot  # (19)
-        v_x = ref[2] - f1 + lam * e_x_dot + reaching(s_x, k, eps, beta)
-        e_p = ref[3] - state[1]
-        e_p_dot = ref[4] - state[4]
+        v_x = x_r_ddot - f1 + lam * e_x_dot + reaching(s_x, k, eps, beta)
+        e_p = psi_r - psi
+        e_p_dot = psi_r_dot - psi_dot
         s_p = lam * e_p + e_p_dot
-        v_p = ref[5] - f2 + lam * e_p_dot + reaching(s_p, k, eps, beta)
+        v_p = psi_r_ddot - f2 + lam * e_p_dot + reaching(s_p, k, eps, beta)
         return v_x / (2.0 * g11) + v_p / (2.0 * g21), c_delta, s_x, s_p, s_delta
     # Coupled: s = c1 e_x + c2 e_x' + c3 e_psi + e_psi'; s' = -(reaching) solved for C_psi.
-    c1, c2, c3 = surface[0], surface[1], surface[2]
-    e_x = state[0] - ref[0]
-    e_v = state[3] - ref[1]
-    e_psi = state[1] - ref[3]
-    e_w = state[4] - ref[4]
+    c1, c2, c3 = ctrl["c1"], ctrl["c2"], ctrl["c3"]
+    e_x = x - x_r
+    e_v = x_dot - x_r_dot
+    e_psi = psi - psi_r
+    e_w = psi_dot - psi_r_dot
     s = c1 * e_x + c2 * e_v + c3 * e_psi + e_w
-    drift = c1 * e_v + c2 * (f1 - ref[2]) + c3 * e_w + f2 - ref[5]
+    drift = c1 * e_v + c2 * (f1 - x_r_ddot) + c3 * e_w + f2 - psi_r_ddot
     c_psi = -(reaching(s, k, eps, beta) + drift) / (c2 * g11 + g21)
     return c_psi, c_delta, s, s_delta, math.nan
 
 
 @jit
-def lqr_command(gain: np.ndarray, state: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
-    """(C_psi, C_delta) = -K (x-hat - x_ref), x_ref = (x_r, psi_ref, delta_r, rates)."""
+def lqr_command(lqr: Any, state: Any, ref: Any) -> tuple[float, float]:
+    """(C_psi, C_delta) = -K (x-hat - x_ref), x_ref = (x_r, psi_ref, delta_r, their rates)."""
+    lqr = fields(lqr)
+    (x_r, x_r_dot, _), (psi_r, psi_r_dot, _), (d_r, d_r_dot, _) = ref
+    target = (x_r, psi_r, d_r, x_r_dot, psi_r_dot, d_r_dot)  # state order
+    gain = lqr["gain"]
     c_psi = 0.0
     c_delta = 0.0
     for j in range(6):
-        e = state[j] - ref[3 * (j % 3) + j // 3]
+        e = state[j] - target[j]
         c_psi += gain[0, j] * e
         c_delta += gain[1, j] * e
     return -c_psi, -c_delta
@@ -697,43 +787,25 @@ def limit_torques(
 
 
 # --------------------------------------------------------------------------------------------
-_warmed_up = False
+# The fall rule of every simulation (the loop, the batch, sim_node, the metrics).
+#: |psi| above this [rad] counts as a fall (the simulation stops there).
+FALL_PITCH = 1.0
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's disk cache) every per-sample kernel, once per process.
+@jit
+def fallen(pitch: float) -> bool:
+    """True if the robot has fallen: |pitch| > FALL_PITCH [rad], or the pitch is not finite.
 
-    The classes call this on construction, so a real-time node pays the load before its
-    first sample instead of missing that sample's deadline.
+    The pitch alone decides: every other channel of eq. (1) reaches psi within one RK4 step
+    (a non-finite torque enters psi'' through C_psi), so a broken state shows in psi.
     """
-    global _warmed_up  # noqa: PLW0603 - one flag per process
-    if _warmed_up or not HAVE_NUMBA:
-        return
-    from .models import PhysicalModel  # the kernels take a model's constants
+    return not abs(pitch) <= FALL_PITCH
 
-    mc = PhysicalModel().constants
-    bounds = np.array([1.3, 20.0, 0.6, 0.2])
-    z = np.zeros(14)
-    z[12] = 1.0
-    adaptive_observer_integrate(
-        mc, np.array([10.0, 1.0, 2.0, 1.0, 1e3]), bounds, z, 1e-3, 1, 0.0, 0.0, 0.0,
-        0.0, 0.0, 0.0, 0.0, 0.0,
-    )  # fmt: skip
-    linear_observer_integrate(
-        np.zeros((6, 6)), np.zeros((6, 2)), np.zeros((6, 3)), np.zeros(6), 1e-3, 1,
-        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-    )  # fmt: skip
-    no_rows = np.zeros((0, 3))
-    plant_advance(mc, np.zeros(6), 0.0, 1e-3, 0.0, 0.0, 5e-4, 0.0, no_rows, np.zeros((0, 4)))
-    ref = np.zeros(9)
-    moves = np.zeros((0, 4))
-    reference_sample(mc, False, 0.5, 0.0, moves, 0.0, moves, 0.0, 0.0, ref)
-    sliding_mode_command(mc, np.ones(5), bounds, np.ones(3), LAW_COUPLED, np.zeros(6), 0.0, ref)
-    lqr_command(np.zeros((2, 6)), np.zeros(6), ref)
-    limit_torques(0.0, 0.0, 1.0)
-    model_terms(mc, 0.0, 0.0, 0.0)
-    model_terms_and_alpha_terms(mc, 0.0, 0.0, 0.0)
-    equilibrium_pitch(mc, 0.0)
-    slope_at(0.0, no_rows, 0.0)
-    disturbance_at(np.zeros((0, 4)), 0.0)
-    _warmed_up = True
+
+@jit
+def first_fall(pitches: np.ndarray) -> int:
+    """Index of the first sample of ``pitches`` [rad] at which :func:`fallen`, or -1."""
+    for i in range(pitches.shape[0]):
+        if fallen(pitches[i]):
+            return i
+    return -1

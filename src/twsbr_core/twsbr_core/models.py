@@ -47,6 +47,30 @@ COORDINATES = ("x", "psi", "delta")
 Terms = tuple[float, float, float, float, float]
 """(f1, f2, g11, g21, g32): the nonzero entries of F and G at one point."""
 
+#: The constants of eq. (1) the kernels read (:attr:`PlantModel.constants`), SI units.
+MODEL_CONSTANTS = kernels.struct(
+    ("kc2", np.float64),  # M_p^2 L^2 R^2, coefficient of cos^2 in B-bar [kg^2 m^4]
+    ("m_w", np.float64),  # R^2 x translational mass [kg m^2]
+    ("i_b", np.float64),  # body pitch inertia about the axle M_p L^2 + J_p [kg m^2]
+    ("a1", np.float64),  # f1 numerator: a1 sin(psi) cos(psi + alpha) + a2 sin(alpha) - a3 ...
+    ("a2", np.float64),
+    ("a3", np.float64),
+    ("b2", np.float64),  # f2 numerator: ... - b2 sin(psi) + sigma b3 sin(alpha) cos(psi + alpha)
+    ("b3", np.float64),
+    ("sigma", np.float64),  # sign of f2's slope term (+1 paper, -1 derived)
+    ("g11_0", np.float64),  # g11 = -2 (g11_0 + g11_c cos(psi + alpha)) / B-bar
+    ("g11_c", np.float64),
+    ("g21_c", np.float64),  # g21 = g21_scale (g21_c cos(psi + alpha) + m_w) / B-bar
+    ("g21_scale", np.float64),  # 2 (derived) or -2/R (paper)
+    ("g32", np.float64),  # g32 [rad/(s^2 N m)]
+    ("eq_ratio", np.float64),  # (M_p + 2 M_r) R / (M_p L): sin(psi_eq) / sin(alpha), derived
+    ("closed_form", np.bool_),  # the static equilibrium has the derived model's closed form
+    ("M_r", np.float64),  # Table 1 values used by eq. (18)
+    ("R", np.float64),
+    ("M_p", np.float64),
+    ("L", np.float64),
+)
+
 
 class PlantModel:
     """F, G of eq. (1) and their analytic derivatives with respect to alpha.
@@ -88,7 +112,7 @@ class PlantModel:
     # eq. (1)
     @property
     def constants(self) -> np.ndarray:
-        """This model's constants as the float64 vector the kernels take (layout: ``kernels.MC_*``).
+        """This model's constants as the record the kernels take (:data:`MODEL_CONSTANTS`).
 
         Read-only; built once. Everything numeric per sample goes through it, so the classes,
         the offline loop and a batch of robots evaluate eq. (1) with the same code.
@@ -97,29 +121,30 @@ class PlantModel:
 
     def _build_constants(self) -> np.ndarray:
         p = self.params
-        mc = np.zeros(kernels.N_MODEL_CONSTANTS)
-        mc[kernels.MC_KC2] = self._k_c2
-        mc[kernels.MC_MW] = self._m_w
-        mc[kernels.MC_IB] = self._I_b
-        mc[kernels.MC_A1] = self._a1
-        mc[kernels.MC_A2] = self._a2
-        mc[kernels.MC_A3] = self._a3
-        mc[kernels.MC_B2] = self._b2
-        mc[kernels.MC_B3] = self._b3
-        mc[kernels.MC_SIGMA] = self._f2_slope_sign
-        mc[kernels.MC_G11_0] = self._g11_0
-        mc[kernels.MC_G11_C] = self._g11_c
-        mc[kernels.MC_G21_C] = self._g21_c
-        mc[kernels.MC_G21_SCALE] = self._g21_scale
-        mc[kernels.MC_G32] = self.g32
-        mc[kernels.MC_EQ_RATIO] = (p.M_p + 2 * p.M_r) * p.R / (p.M_p * p.L)
-        mc[kernels.MC_PHYSICAL] = 1.0 if self._closed_form_equilibrium else 0.0
-        mc[kernels.MC_M_R] = p.M_r
-        mc[kernels.MC_R] = p.R
-        mc[kernels.MC_M_P] = p.M_p
-        mc[kernels.MC_L] = p.L
-        mc.setflags(write=False)
-        return mc
+        return kernels.record(
+            MODEL_CONSTANTS,
+            frozen=True,
+            kc2=self._k_c2,
+            m_w=self._m_w,
+            i_b=self._I_b,
+            a1=self._a1,
+            a2=self._a2,
+            a3=self._a3,
+            b2=self._b2,
+            b3=self._b3,
+            sigma=self._f2_slope_sign,
+            g11_0=self._g11_0,
+            g11_c=self._g11_c,
+            g21_c=self._g21_c,
+            g21_scale=self._g21_scale,
+            g32=self.g32,
+            eq_ratio=(p.M_p + 2 * p.M_r) * p.R / (p.M_p * p.L),
+            closed_form=self._closed_form_equilibrium,
+            M_r=p.M_r,
+            R=p.R,
+            M_p=p.M_p,
+            L=p.L,
+        )
 
     def B_bar(self, psi: float, alpha: float) -> float:
         """B-bar of eq. (1) [kg^2 m^4]; always negative (it is -R^2 det M)."""

@@ -28,12 +28,36 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from . import kernels
-from .models import PlantModel
-from .prolongation import ProlongationBounds
+from .models import MODEL_CONSTANTS, PlantModel
+from .prolongation import PROLONGATION_BOUNDS, ProlongationBounds
 
 # Section 4 of the paper: initial estimate and gains.
 PAPER_INITIAL_ESTIMATE = (0.1, 0.24, 0.5, 0.5, 0.5, 0.0)
 PAPER_INITIAL_ALPHA = 0.0
+
+#: A sampled observer's bookkeeping (:attr:`SampledObserver.sampling`): its settings and the
+#: last measurement y = (x [m], psi [rad], delta [rad]) at ``time`` [s] (``started`` after it).
+SAMPLING = kernels.struct(
+    ("max_substep", np.float64),
+    ("start_at_measurement", np.bool_),
+    ("started", np.bool_),
+    ("time", np.float64),
+    ("y_x", np.float64),
+    ("y_psi", np.float64),
+    ("y_delta", np.float64),
+)
+
+#: The gains of observer (7) the kernels read (:attr:`AdaptiveObserver.gains`): the internal
+#: model, the prolongation, theta [1/s], K = k I, S^-1 C^T = [l1 I; l2 I], the cap on P.
+ADAPTIVE_OBSERVER = kernels.struct(
+    ("model", MODEL_CONSTANTS),
+    ("bounds", PROLONGATION_BOUNDS),
+    ("theta", np.float64),
+    ("k", np.float64),
+    ("l1", np.float64),
+    ("l2", np.float64),
+    ("p_max", np.float64),
+)
 
 
 def observer_matrices(n_outputs: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -130,16 +154,30 @@ class SampledObserver:
 
     config: ObserverConfig
 
-    def reset(self, time: float | None = None) -> None:
+    def reset(self) -> None:
         """Back to the configured initial estimate (and, for (7), Y = 0, P = P(0))."""
         self._reset_state()
-        self._time = time
-        self._last_y: tuple[float, float, float] | None = None
+        self._sampling = kernels.record(
+            SAMPLING,
+            max_substep=self.config.max_substep,
+            start_at_measurement=self.config.start_at_measurement,
+            started=False,
+            time=math.nan,
+            y_x=0.0,
+            y_psi=0.0,
+            y_delta=0.0,
+        )
+
+    @property
+    def sampling(self) -> np.ndarray:
+        """The bookkeeping record :func:`kernels.take_measurement` updates (:data:`SAMPLING`)."""
+        return self._sampling
 
     @property
     def time(self) -> float | None:
         """Time [s] of the last processed measurement (None before the first)."""
-        return self._time
+        last = self._sampling[0]
+        return float(last["time"]) if last["started"] else None
 
     def update(
         self, time: float, measurement: Sequence[float], control: Sequence[float]
@@ -155,21 +193,24 @@ class SampledObserver:
         y = (float(measurement[0]), float(measurement[1]), float(measurement[2]))
         if not all(math.isfinite(v) for v in y):
             raise ValueError(f"measurement must be finite, got {y}")
-        if self._time is None:
-            self._time, self._last_y = time, y
-            if self.config.start_at_measurement:
-                self._state_vector()[:3] = y
-            return self.estimate()
-        interval = time - self._time
-        if interval < 0:
-            raise ValueError(f"measurement time went backwards: {time} < {self._time}")
-        if interval > 0:
-            assert self._last_y is not None
-            steps = max(1, math.ceil(interval / self.config.max_substep - 1e-9))
-            control_held = (float(control[0]), float(control[1]))
-            self._integrate(interval, steps, self._last_y, y, control_held)
-        self._time, self._last_y = time, y
+        last = self.time
+        if last is not None and time < last:
+            raise ValueError(f"measurement time went backwards: {time} < {last}")
+        interval, steps, y_prev = kernels.take_measurement(
+            self._sampling, self._state_vector(), float(time), y
+        )
+        if steps > 0:
+            self._integrate(interval, steps, y_prev, y, (float(control[0]), float(control[1])))
         return self.estimate()
+
+    def _load_kernels(self) -> None:
+        """Compile (or load from numba's disk cache) the kernels now, not at the first sample.
+
+        A real-time node builds its observer before its first measurement arrives.
+        """
+        self.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0))
+        self.update(self.config.max_substep, (0.0, 0.0, 0.0), (0.0, 0.0))
+        self.reset()
 
     def estimate(self) -> Estimate:
         raise NotImplementedError
@@ -208,22 +249,30 @@ class AdaptiveObserver(SampledObserver):
         expected = np.vstack([self._l1 * np.eye(3), self._l2 * np.eye(3)])
         if not np.allclose(gain, expected, atol=1e-9):
             raise RuntimeError("S-bar^-1 C^T lacks the block structure observer (7) relies on")
-        self._gains = self.gains
-        self._bounds = self.config.bounds.as_array()
+        self._gains = kernels.record(
+            ADAPTIVE_OBSERVER,
+            frozen=True,
+            model=model.constants,
+            bounds=self.config.bounds.record,
+            theta=self.config.theta,
+            k=self.config.output_gain,
+            l1=self._l1,
+            l2=self._l2,
+            p_max=self.config.p_max,
+        )
         self.reset()
-        kernels.warm_up()
+        self._load_kernels()
 
     # --------------------------------------------------------------------------------------
     @property
     def gains(self) -> np.ndarray:
-        """[theta, k, l1, l2, p_max]: the gains of ``kernels.adaptive_observer_integrate``."""
-        cfg = self.config
-        return np.array([cfg.theta, cfg.output_gain, self._l1, self._l2, cfg.p_max])
+        """The record of ``kernels.adaptive_observer_integrate`` (:data:`ADAPTIVE_OBSERVER`)."""
+        return self._gains
 
     def initial_state(self) -> np.ndarray:
         """z(0) = [xh(0) (6), Y(0) = 0 (6), P(0), rho-hat(0)] (SI)."""
         cfg = self.config
-        return np.array([*cfg.initial_estimate, *(0.0,) * 6, cfg.p0, cfg.initial_alpha])
+        return kernels.adaptive_observer_state(cfg.initial_estimate, cfg.p0, cfg.initial_alpha)
 
     def _reset_state(self) -> None:
         self._z = self.initial_state()
@@ -232,16 +281,11 @@ class AdaptiveObserver(SampledObserver):
         return self._z
 
     def estimate(self) -> Estimate:
-        z = self._z.tolist()
-        return Estimate(
-            time=self._time if self._time is not None else math.nan,
-            state=tuple(z[:6]),
-            alpha=z[13],
-            adaptation_gain=z[12],
-        )
+        state, alpha, gain = kernels.adaptive_observer_estimate(self._z)
+        time = self.time
+        return Estimate(math.nan if time is None else time, state, alpha, gain)
 
     def _integrate(self, interval, steps, y_prev, y, control):  # noqa: ANN001, ANN202
         kernels.adaptive_observer_integrate(
-            self.model.constants, self._gains, self._bounds, self._z, interval, steps,
-            *y_prev, *y, *control,
-        )  # fmt: skip
+            self._gains, self._z, interval, steps, y_prev, y, control
+        )

@@ -13,7 +13,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernels
-from .models import PlantModel
+from .models import MODEL_CONSTANTS, PlantModel
+
+#: One slope change as a row of the kernels' slope tables (:meth:`SlopeProfile.changes_array`).
+SLOPE_CHANGE = kernels.struct(("time", np.float64), ("value", np.float64), ("duration", np.float64))
+
+#: One disturbance term as a row of the kernels' disturbance tables (:meth:`Disturbance.as_array`).
+SINUSOID = kernels.struct(
+    ("channel", np.int64),
+    ("amplitude", np.float64),
+    ("frequency", np.float64),
+    ("phase", np.float64),
+)
+
+#: What ``kernels.plant_advance`` reads besides the tables (:attr:`PlantSimulator.params`): the
+#: true model, the longest RK4 step [s], alpha(0) [rad].
+PLANT = kernels.struct(
+    ("model", MODEL_CONSTANTS), ("step", np.float64), ("slope_initial", np.float64)
+)
 
 
 @dataclass(frozen=True)
@@ -43,9 +60,9 @@ class SlopeProfile:
     _table: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        rows = [(c.time, c.value, c.duration) for c in self.changes]
+        rows = ((c.time, c.value, c.duration) for c in self.changes)
         # Built once: alpha(t) is evaluated at every plant (or MuJoCo) step.
-        object.__setattr__(self, "_table", np.array(rows, dtype=float).reshape(-1, 3))
+        object.__setattr__(self, "_table", kernels.table(SLOPE_CHANGE, rows))
         times = [c.time for c in self.changes]
         if times != sorted(times):
             raise ValueError("slope changes must be sorted by time")
@@ -56,10 +73,8 @@ class SlopeProfile:
                 )
 
     def changes_array(self) -> np.ndarray:
-        """The changes as rows (time [s], value [rad], duration [s]), shape (n, 3).
-
-        The profile's own table (do not modify it).
-        """
+        """The changes as a :data:`SLOPE_CHANGE` table, shape (n,): the profile's own (do not
+        modify it)."""
         return self._table
 
     def __call__(self, time: float) -> float:
@@ -99,14 +114,12 @@ class Disturbance:
 
     def __init__(self, terms: Sequence[Sinusoid] = ()) -> None:
         self.terms = tuple(terms)
-        rows = [(s.channel, s.amplitude, s.frequency, s.phase) for s in self.terms]
-        self._table = np.array(rows, dtype=float).reshape(-1, 4)
+        rows = ((s.channel, s.amplitude, s.frequency, s.phase) for s in self.terms)
+        self._table = kernels.table(SINUSOID, rows)
 
     def as_array(self) -> np.ndarray:
-        """Rows (channel, amplitude, frequency [rad/s], phase [rad]), shape (n, 4).
-
-        The disturbance's own table (do not modify it).
-        """
+        """The terms as a :data:`SINUSOID` table, shape (n,): the disturbance's own (do not
+        modify it)."""
         return self._table
 
     def __call__(self, time: float) -> tuple[float, float, float]:
@@ -174,7 +187,16 @@ class PlantSimulator:
         self._state = np.array(initial_state, dtype=float)
         self._slope_changes = slope.changes_array()
         self._disturbance_terms = self.disturbance.as_array()
-        kernels.warm_up()
+        self._params = kernels.record(
+            PLANT, frozen=True, model=model.constants, step=step, slope_initial=slope.initial
+        )
+        self.advance(0.0, 0.0, 0.0)  # load the kernels now, not at the first sample
+        _ = self.alpha
+
+    @property
+    def params(self) -> np.ndarray:
+        """The record ``kernels.plant_advance`` takes with the slope and disturbance tables."""
+        return self._params
 
     @property
     def state(self) -> list[float]:
@@ -203,9 +225,14 @@ class PlantSimulator:
         (:func:`twsbr_core.kernels.plant_advance`).
         """
         kernels.plant_advance(
-            self.model.constants, self._state, float(self.time), float(duration),
-            float(c_left), float(c_right), float(self.step),
-            self.slope.initial, self._slope_changes, self._disturbance_terms,
-        )  # fmt: skip
+            self._params,
+            self._state,
+            float(self.time),
+            float(duration),
+            float(c_left),
+            float(c_right),
+            self._slope_changes,
+            self._disturbance_terms,
+        )
         if duration > 0:
             self.time = self.time + duration

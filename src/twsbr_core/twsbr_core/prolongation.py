@@ -9,10 +9,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from . import kernels
+
+#: The bounds the kernels read (:attr:`ProlongationBounds.record`): |psi| [rad],
+#: |psi_dot| [rad/s], |alpha| [rad], and the fraction of each over which the saturation bends.
+PROLONGATION_BOUNDS = kernels.struct(
+    ("psi", np.float64), ("psi_dot", np.float64), ("alpha", np.float64), ("margin", np.float64)
+)
 
 
 def smooth_saturation(value: float, bound: float, margin: float) -> tuple[float, float]:
@@ -51,12 +58,20 @@ class ProlongationBounds:
         if not 0.0 < self.margin < 1.0:
             raise ValueError("prolongation 'margin' must be in (0, 1)")
 
-    def as_array(self) -> np.ndarray:
-        """[psi, psi_dot, alpha, margin], the vector the kernels take (``kernels.PB_*``)."""
-        return np.array([self.psi, self.psi_dot, self.alpha, self.margin])
+    @cached_property
+    def record(self) -> np.ndarray:
+        """These bounds as the record the kernels take (:data:`PROLONGATION_BOUNDS`), read-only."""
+        return kernels.record(
+            PROLONGATION_BOUNDS,
+            frozen=True,
+            psi=self.psi,
+            psi_dot=self.psi_dot,
+            alpha=self.alpha,
+            margin=self.margin,
+        )
 
     def saturate(
         self, psi: float, psi_dot: float, alpha: float
     ) -> tuple[float, float, float, float]:
         """(sigma(psi), sigma(psi_dot), sigma_rho(alpha), d sigma_rho / d alpha)."""
-        return kernels.saturate(self.as_array(), float(psi), float(psi_dot), float(alpha))
+        return kernels.saturate(self.record, float(psi), float(psi_dot), float(alpha))

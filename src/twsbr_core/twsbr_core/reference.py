@@ -14,9 +14,32 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernels
-from .models import PlantModel
+from .models import MODEL_CONSTANTS, PlantModel
 
 PSI_REFERENCE_MODES = ("exact", "paper")
+
+#: One trapezoidal move as a row of the kernels' move tables (:meth:`Profile.moves_array`):
+#: start [s], signed distance [m or rad], max speed, max acceleration (SI, > 0).
+MOVE = kernels.struct(
+    ("start", np.float64),
+    ("distance", np.float64),
+    ("max_speed", np.float64),
+    ("max_acceleration", np.float64),
+)
+
+#: What ``kernels.reference_sample`` reads besides the move tables
+#: (:attr:`ReferenceGenerator.params`): the internal model, psi_ref by eq. (18) or exact, the
+#: clamp on alpha-hat [rad], and the initial x_r [m] and delta_r [rad].
+REFERENCE = kernels.struct(
+    ("model", MODEL_CONSTANTS),
+    ("paper_mode", np.bool_),
+    ("alpha_limit", np.float64),
+    ("x_initial", np.float64),
+    ("delta_initial", np.float64),
+)
+
+#: (value, rate, acceleration) of one reference coordinate, SI.
+Triple = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -55,13 +78,11 @@ class TrapezoidalMove:
 
     def sample(self, time: float) -> tuple[float, float, float]:
         """(position, velocity, acceleration) of the move at ``time``, relative to its start."""
-        return kernels.move_sample(
-            float(self.start), float(self.distance), float(self.max_speed),
-            float(self.max_acceleration), float(time),
-        )  # fmt: skip
+        start, distance, speed, acceleration = (float(v) for v in self.as_row())
+        return kernels.move_sample(start, distance, speed, acceleration, float(time))
 
     def as_row(self) -> tuple[float, float, float, float]:
-        """(start, distance, max_speed, max_acceleration): a row of :meth:`Profile.moves_array`."""
+        """(start, distance, max_speed, max_acceleration): a :data:`MOVE` row."""
         return self.start, self.distance, self.max_speed, self.max_acceleration
 
 
@@ -74,14 +95,11 @@ class Profile:
     _table: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        table = np.array([m.as_row() for m in self.moves], dtype=float).reshape(-1, 4)
+        table = kernels.table(MOVE, (m.as_row() for m in self.moves))
         object.__setattr__(self, "_table", table)  # built once: sample() runs per sample
 
     def moves_array(self) -> np.ndarray:
-        """The moves as rows (start [s], distance, max speed, max acceleration), shape (n, 4).
-
-        The profile's own table (do not modify it).
-        """
+        """The moves as a :data:`MOVE` table, shape (n,): the profile's own (do not modify it)."""
         return self._table
 
     def sample(self, time: float) -> tuple[float, float, float]:
@@ -102,15 +120,19 @@ class ReferenceSample:
     psi: tuple[float, float, float]
     delta: tuple[float, float, float]
 
-    def as_vector(self) -> np.ndarray:
-        """(x_r, x_r', x_r'', psi_ref, psi_ref', psi_ref'', delta_r, delta_r', delta_r'') (9,)."""
-        return np.array([*self.x, *self.psi, *self.delta])
-
     @classmethod
-    def from_vector(cls, time: float, vector: Sequence[float]) -> ReferenceSample:
-        """Inverse of :meth:`as_vector`."""
-        v = [float(x) for x in vector]
-        return cls(time, (v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]))
+    def at_rest(cls, time: float) -> ReferenceSample:
+        """Everything zero at ``time`` [s]: upright at the origin."""
+        return cls(time, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+    def triples(self) -> tuple[Triple, Triple, Triple]:
+        """(x_r, psi_ref, delta_r) triples as floats: the reference the kernels take."""
+        x, psi, delta = self.x, self.psi, self.delta
+        return (
+            (float(x[0]), float(x[1]), float(x[2])),
+            (float(psi[0]), float(psi[1]), float(psi[2])),
+            (float(delta[0]), float(delta[1]), float(delta[2])),
+        )
 
     def as_rows(self) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
         """(positions, rates, accelerations), each ordered [x, psi, delta]."""
@@ -146,20 +168,29 @@ class ReferenceGenerator:
         self.alpha_limit = alpha_limit
         self._x_moves = x_profile.moves_array()
         self._delta_moves = delta_profile.moves_array()
-        kernels.warm_up()
+        self._params = kernels.record(
+            REFERENCE,
+            frozen=True,
+            model=model.constants,
+            paper_mode=psi_mode == "paper",
+            alpha_limit=alpha_limit,
+            x_initial=x_profile.initial,
+            delta_initial=delta_profile.initial,
+        )
+        self.sample(0.0, 0.0)  # load the kernels now, not at the first sample
+
+    @property
+    def params(self) -> np.ndarray:
+        """The record ``kernels.reference_sample`` takes besides the tables (:data:`REFERENCE`)."""
+        return self._params
 
     def psi_reference(self, alpha_hat: float) -> float:
         """psi_ref [rad] for slope estimate ``alpha_hat`` [rad]."""
-        return kernels.psi_reference(
-            self.model.constants, self.psi_mode == "paper", float(self.alpha_limit),
-            float(alpha_hat),
-        )  # fmt: skip
+        return kernels.psi_reference(self._params, float(alpha_hat))
 
     def sample(self, time: float, alpha_hat: float) -> ReferenceSample:
-        out = np.empty(9)
-        kernels.reference_sample(
-            self.model.constants, self.psi_mode == "paper", float(self.alpha_limit),
-            float(self.x_profile.initial), self._x_moves, float(self.delta_profile.initial),
-            self._delta_moves, float(time), float(alpha_hat), out,
-        )  # fmt: skip
-        return ReferenceSample.from_vector(time, out)
+        """x_r, psi_ref(alpha_hat), delta_r at ``time`` [s] for slope estimate ``alpha_hat``."""
+        x, psi, delta = kernels.reference_sample(
+            self._params, self._x_moves, self._delta_moves, float(time), float(alpha_hat)
+        )
+        return ReferenceSample(time, x, psi, delta)

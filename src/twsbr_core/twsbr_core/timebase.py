@@ -6,6 +6,8 @@ one function keeps the graph free of numerical differences (same float for the s
 
 from __future__ import annotations
 
+import math
+
 NS_PER_S = 1_000_000_000
 
 
@@ -28,3 +30,13 @@ def ns_from_time(seconds: float) -> int:
 def split_ns(ns: int) -> tuple[int, int]:
     """(sec, nanosec) for a ROS ``builtin_interfaces/Time``."""
     return divmod(ns, NS_PER_S)
+
+
+def sample_count(duration: float, rate_hz: float) -> int:
+    """Control samples of a run of ``duration`` [s] at ``rate_hz``: t_0 = 0 to the last t_k <=
+    duration (1e-9 of a period of slack against rounding), both ends included.
+
+    The one count the offline loop, the batch and the simulator nodes all use.
+    """
+    period = time_from_ns(period_ns(rate_hz))
+    return int(math.floor(duration / period + 1e-9)) + 1
