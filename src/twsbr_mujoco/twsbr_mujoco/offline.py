@@ -1,8 +1,9 @@
 """The lockstep loop of the MuJoCo graph without ROS: plant, adapter kinematics, observer,
 reference and controller in one process, sample by sample in the graph's order.
 
-It computes what ``mujoco_plant_node`` + ``adapter_node`` + the three nodes compute in
-lockstep (same floats), so it is the graph's reference run, and a quick way to try a
+It is :class:`twsbr_core.loop.ClosedLoop` on :class:`MujocoPlant` (the robot seen through the
+adapter's odometry), so it computes what ``mujoco_plant_node`` + ``adapter_node`` + the three
+nodes compute in lockstep (same floats): the graph's reference run, and a quick way to try a
 scenario on the MuJoCo plant::
 
     python -m twsbr_mujoco.offline --scenario paper_scenario_1 --duration 25
@@ -12,27 +13,60 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from collections.abc import Sequence
 
-import numpy as np
-
-from twsbr_core.loop import (
-    COLUMNS,
-    FALL_PITCH,
-    build_controller,
-    build_observer,
-    build_reference,
-    sample_row,
-)
+from twsbr_core.loop import ClosedLoop
+from twsbr_core.plant import SlopeProfile
 from twsbr_core.scenario import Scenario, load_scenario
-from twsbr_core.timebase import period_ns, time_from_ns
 from twsbr_offline.metrics import result_metrics
 from twsbr_offline.simulation import SimulationResult
 from twsbr_ros2_control.kinematics import Odometry, WheelGeometry
 
-from .model import MujocoConfig, MujocoRobot
+from .model import MujocoConfig, MujocoRobot, Sample
+
+
+class MujocoPlant:
+    """The MuJoCo robot as a :class:`twsbr_core.loop.Plant`: measured by the adapter's
+    odometry (encoders + IMU), driven by wheel torques through the joints' axis signs.
+
+    Args:
+        robot: the MuJoCo robot, already reset to its initial state.
+        odometry: the adapter's kinematics (its geometry maps wheel torques to joint efforts).
+        slope: alpha(t), followed at the MuJoCo step.
+    """
+
+    def __init__(self, robot: MujocoRobot, odometry: Odometry, slope: SlopeProfile) -> None:
+        self.robot = robot
+        self.odometry = odometry
+        self.slope = slope
+        self._sample: Sample = robot.sample()
+
+    @property
+    def time(self) -> float:
+        return self.robot.time
+
+    @time.setter
+    def time(self, value: float) -> None:
+        self.robot.time = value  # exact sample times, no drift from summing MuJoCo steps
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        return self._sample.state
+
+    @property
+    def alpha(self) -> float:
+        return self._sample.alpha
+
+    def measure(self, period: float) -> tuple[float, float, float]:
+        """(x, psi, delta) as the adapter computes them from the joint angles and the IMU."""
+        del period  # no noise model here
+        return self.odometry.update(*self._sample.joint_positions, self._sample.orientation)
+
+    def advance(self, duration: float, c_left: float, c_right: float) -> None:
+        efforts = self.odometry.geometry.joint_efforts(c_left, c_right)
+        self.robot.step(duration, efforts, self.slope)
+        self._sample = self.robot.sample()
 
 
 def simulate_mujoco(scenario: Scenario, config: MujocoConfig | None = None) -> SimulationResult:
@@ -40,38 +74,14 @@ def simulate_mujoco(scenario: Scenario, config: MujocoConfig | None = None) -> S
     start = time.perf_counter()
     config = config or MujocoConfig(timestep=scenario.plant_step)
     robot = MujocoRobot(scenario.true_robot, config)
-    slope = scenario.slope
-    robot.reset(scenario.initial_state, slope(0.0))
+    robot.reset(scenario.initial_state, scenario.slope(0.0))
     odometry = Odometry(
         WheelGeometry(scenario.robot.R, scenario.robot.D, *config.axis_signs),
         x_initial=scenario.initial_state[0], delta_initial=scenario.initial_state[2],
     )
-    observer = build_observer(scenario)
-    reference = build_reference(scenario)
-    controller = build_controller(scenario)
-    step_ns = period_ns(scenario.control_rate)
-    n_samples = int(math.floor(scenario.duration / time_from_ns(step_ns) + 1e-9)) + 1
-    rows = np.full((n_samples, len(COLUMNS)), np.nan)
-    control = (0.0, 0.0)
-    fell = False
-    k = 0
-    for k in range(n_samples):
-        t = time_from_ns(k * step_ns)
-        s = robot.sample()
-        y = odometry.update(*s.joint_positions, s.orientation)
-        estimate = observer.update(t, y, control)
-        ref = reference.sample(t, estimate.alpha)
-        command = controller.compute(estimate.state, estimate.alpha, ref)
-        control = (command.c_psi, command.c_delta)
-        rows[k] = sample_row(t, s.state, s.alpha, y, estimate, ref, command)
-        if abs(s.state[1]) > FALL_PITCH or not math.isfinite(s.state[1]):
-            fell = True
-            break
-        if k + 1 < n_samples:
-            robot.time = t
-            efforts = odometry.geometry.joint_efforts(command.c_left, command.c_right)
-            robot.step(time_from_ns((k + 1) * step_ns) - t, efforts, slope)
-    return SimulationResult(scenario, rows[: k + 1], fell, time.perf_counter() - start)
+    loop = ClosedLoop.from_scenario(scenario, MujocoPlant(robot, odometry, scenario.slope))
+    rows = loop.run()
+    return SimulationResult(scenario, rows, loop.fell, time.perf_counter() - start)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
