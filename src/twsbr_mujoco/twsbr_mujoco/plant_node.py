@@ -57,7 +57,7 @@ from twsbr_common.params import declare_parameters
 from twsbr_common.runtime import CLOCK_QOS, DATA_QOS, LATCHED_QOS, run_node, set_stamp
 from twsbr_core.loop import FALL_PITCH
 from twsbr_core.params import ConfigError
-from twsbr_core.timebase import period_ns, time_from_ns
+from twsbr_core.timebase import period_ns, sample_count, time_from_ns
 
 from .model import MujocoConfig, MujocoRobot
 
@@ -120,7 +120,7 @@ class MujocoPlantNode(Node):
         self.robot.reset(state, self.slope(0.0))
         self._step_ns = period_ns(sc.control_rate)
         self._period = time_from_ns(self._step_ns)
-        self.n_samples = int(math.floor(sc.duration / self._period + 1e-9)) + 1
+        self.n_samples = sample_count(sc.duration, sc.control_rate)
         self.done: Future = Future()
         self.k = 0
         self.fell = False

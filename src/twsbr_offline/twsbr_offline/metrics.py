@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from twsbr_core.loop import FALL_PITCH
+from twsbr_core.kernels import FALL_PITCH, first_fall
 
 from .simulation import SimulationResult
 
@@ -82,9 +82,7 @@ def compute_metrics(
         return reducer((ca - cb)[late])
 
     psi = col("psi")
-    fell = bool(
-        psi is not None and (np.nanmax(np.abs(psi)) > FALL_PITCH or not np.isfinite(psi).all())
-    )
+    fell = psi is not None and first_fall(psi) >= 0
 
     alpha, alpha_hat = col("alpha"), col("alpha_hat")
     alpha_final = alpha_settle = None
@@ -429,12 +427,12 @@ def run_verdict(
     fall_time = None
     if pitch_column is not None:
         pitch = np.asarray(series[pitch_column], dtype=float)
-        down = np.nonzero(~(np.abs(pitch) <= FALL_PITCH))[0]  # NaN counts as down
         if pitch_column == "y_psi":  # a missing measurement is not a fall
-            down = np.nonzero(np.abs(np.nan_to_num(pitch)) > FALL_PITCH)[0]
-        fell = bool(len(down)) or (pitch_column == "psi" and bool(metrics.get("fell")))
-        if len(down):
-            fall_time = float(t[down[0]])
+            pitch = np.nan_to_num(pitch)
+        down = first_fall(pitch)  # the fall rule: NaN counts as down
+        fell = down >= 0 or (pitch_column == "psi" and bool(metrics.get("fell")))
+        if down >= 0:
+            fall_time = float(t[down])
         elif fell:
             fall_time = float(t[-1])  # the simulator stopped it without a sample past the limit
     checks = check_bounds(series, metrics, bounds)

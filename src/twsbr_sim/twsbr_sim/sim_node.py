@@ -55,9 +55,9 @@ from twsbr_common.runtime import (
     set_stamp,
     stamp_ns,
 )
-from twsbr_core.loop import FALL_PITCH, build_plant
+from twsbr_core.loop import FALL_PITCH, build_plant, fallen
 from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck, Watchdog
-from twsbr_core.timebase import period_ns, time_from_ns
+from twsbr_core.timebase import period_ns, sample_count, time_from_ns
 
 #: The tunables this node uses (twsbr_core.tunables): its ROS parameters.
 PARAMETERS = (
@@ -102,7 +102,7 @@ class SimNode(Node):
         self._step_ns = period_ns(self.scenario.control_rate)
         self._period = time_from_ns(self._step_ns)
         # Same sample count as the offline simulator.
-        self.n_samples = int(math.floor(self.scenario.duration / self._period + 1e-9)) + 1
+        self.n_samples = sample_count(self.scenario.duration, self.scenario.control_rate)
         self.done: Future = Future()
         self.k = 0
         self.fell = False
@@ -191,7 +191,7 @@ class SimNode(Node):
 
     def _fallen(self) -> bool:
         s = self.plant.state
-        return abs(s[1]) > FALL_PITCH or not all(math.isfinite(v) for v in s)
+        return fallen(s[1])
 
     def _finish(self, reason: str) -> None:
         self._running = False
