@@ -19,11 +19,12 @@ the code that owns the numbers: the model's constants by :class:`~twsbr_core.mod
 and so on; a kernel only knows the field names it uses. Tables of rows (slope changes,
 disturbance terms, moves) are structured arrays the same way. A batch stacks one record per
 robot into one array (numba indexes robot r in place), which is why records and not
-NamedTuples: the compiled speed is the same (bench/offline.py), a NamedTuple cannot be stored
-per robot in an array, and numba unboxes a 20-field NamedTuple no faster than a record scalar
-(2.3 against 0.4 us for a record array). :func:`record`, :func:`table` and :func:`stack` build
-them; :func:`fields` is how a kernel takes one. Fields are read by subscript, which numba
-compiles to a load at a fixed offset and plain Python (``NUMBA_DISABLE_JIT``) runs as is.
+NamedTuples: compiled, both cost what a float vector did (bench/offline.py), but a NamedTuple
+cannot be stored per robot in an array, and from Python numba unboxes a 20-field NamedTuple in
+about 2.3 us against 0.4 us for a one-element record array (a record scalar: 3 us; measured
+for issue 12). :func:`record`, :func:`table` and :func:`stack` build them; :func:`fields` is
+how a kernel takes one. Fields are read by subscript, which numba compiles to a load at a
+fixed offset and plain Python (``NUMBA_DISABLE_JIT``) runs as is.
 """
 
 from __future__ import annotations
@@ -65,8 +66,8 @@ def struct(*fields: tuple) -> np.dtype:
 
 def record(dtype: np.dtype, *, frozen: bool = False, **fields: Any) -> np.ndarray:
     """A kernel record of ``dtype`` with every field given by name: a structured array of one
-    element, which numba unboxes as fast as a float array (0.3-0.5 us a call, where a record
-    scalar or an np.recarray takes 2-4 us, measured for issue 12). A kernel takes it with
+    element, which numba unboxes about as fast as a float array (0.3-0.5 us a call, where a
+    record scalar or an np.recarray takes 2-4 us). A kernel takes it with
     :func:`fields`, and writes a field in place (the observers' sampling bookkeeping).
     ``frozen``: read-only from Python (constants). In Python read a field as
     ``rec[0]["name"]``, as the kernels do.
