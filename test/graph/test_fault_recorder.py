@@ -1,6 +1,6 @@
 """Fault-injection suite, the recording tools' rows: the real-time graph (four node processes,
-as in test_fault_injection.py) with a recorder killed mid-run, and with a publisher of the
-wrong type on ``measured_positions``.
+as in test/graph/test_fault_injection.py) with a recorder killed mid-run, and with a publisher
+of the wrong type on ``measured_positions``.
 
 Each run checks what test_fault_injection checks (no node crashed, torque within the limit,
 the robot kept balancing) and what the tools did: a SIGKILLed twsbr-record left a bag that
@@ -23,17 +23,23 @@ from typing import Any
 import pytest
 import rclpy
 import yaml
-from fault_harness import Fault, Probe, run_graph
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from test_fault_injection import DURATION_S, assert_balanced, assert_no_crash_and_torque_limited
 
-from twsbr_bringup import topics
-from twsbr_bringup.runtime import DATA_QOS
+from twsbr_common import topics
+from twsbr_common.runtime import DATA_QOS
+from twsbr_testing.fault_harness import (
+    DURATION_S,
+    Fault,
+    Probe,
+    assert_balanced,
+    assert_no_crash_and_torque_limited,
+    run_graph,
+)
 from twsbr_tools.loss import bag_stamps
 
 pytestmark = pytest.mark.ros

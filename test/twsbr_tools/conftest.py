@@ -6,7 +6,8 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
-from tools_helpers import Graph
+
+from twsbr_testing.tools import Graph
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from twsbr_bringup.qos import CLOCK_QOS, DATA_QOS
+from twsbr_common.qos import CLOCK_QOS, DATA_QOS
 from twsbr_tools import bagwriter, msgtypes
 from twsbr_tools.bagwriter import BagWriter, TopicMetadata
 

@@ -12,9 +12,9 @@ import pytest
 import yaml
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from tools_helpers import JOINT_STATE, START_TIMEOUT_S, message_for, publish
 
-from twsbr_bringup import topics
+from twsbr_common import topics
+from twsbr_testing.tools import JOINT_STATE, START_TIMEOUT_S, message_for, publish
 
 
 @pytest.mark.ros

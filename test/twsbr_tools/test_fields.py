@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 import yaml
-from tools_helpers import message_for
 
-from twsbr_bringup import topics
+from twsbr_common import topics
+from twsbr_testing.tools import message_for
 from twsbr_tools import fields
 
 

@@ -11,7 +11,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from twsbr_bringup.qos import LATCHED_QOS
+from twsbr_common.qos import LATCHED_QOS
 from twsbr_tools import msgtypes
 
 

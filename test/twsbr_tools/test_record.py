@@ -1,6 +1,6 @@
 """twsbr-record: bags as Jazzy writes them, no silent loss, durable under SIGKILL, no impostors.
 
-The recorder runs as a subprocess; this process publishes into it (see tools_helpers) and
+The recorder runs as a subprocess; this process publishes into it (see twsbr_testing.tools) and
 reads the bag back twice, independently: with rosbags and with mcap + mcap-ros2-support.
 """
 
@@ -21,7 +21,9 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
-from tools_helpers import (
+
+from twsbr_common import topics
+from twsbr_testing.tools import (
     ACK_TIMEOUT,
     JOINT_STATE,
     START_TIMEOUT_S,
@@ -34,8 +36,6 @@ from tools_helpers import (
     summary_columns,
     summary_written,
 )
-
-from twsbr_bringup import topics
 from twsbr_tools import bagwriter, msgtypes, record, report
 
 

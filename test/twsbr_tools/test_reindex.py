@@ -30,7 +30,7 @@ import os, signal, sys
 from pathlib import Path
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from twsbr_bringup.qos import DATA_QOS
+from twsbr_common.qos import DATA_QOS
 from twsbr_tools import bagwriter, msgtypes
 writer = bagwriter.BagWriter(Path(sys.argv[1]), sys.argv[2], custom_data={'recorder': 'child'})
 writer.open()

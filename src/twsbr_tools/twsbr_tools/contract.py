@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from twsbr_bringup import topics
+from twsbr_common import topics
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 

@@ -73,8 +73,9 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Empty
 
-from twsbr_bringup import topics
-from twsbr_bringup.qos import LATCHED_QOS
+from twsbr_common import topics
+from twsbr_common.qos import LATCHED_QOS
+from twsbr_common.runtime import startup_error
 
 from . import bagwriter, contract, msgtypes
 from .loss import SequenceGaps, StampAudit, cdr_stamp_ns
@@ -518,8 +519,12 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_USAGE
     args = build_parser().parse_args(own_args)
-    if args.reindex is not None:
+    if args.reindex is not None:  # offline: no ROS, no environment checks
         return reindex_main(args.reindex)
+    problem = startup_error(argv)  # bad environment value, unreadable params file
+    if problem is not None:
+        print(f'{PROG}: error: {problem}', file=sys.stderr)
+        return EXIT_USAGE
     if args.scan_period <= 0:
         print(f'{PROG}: error: --scan-period must be > 0', file=sys.stderr)
         return EXIT_USAGE
