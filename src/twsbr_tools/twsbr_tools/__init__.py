@@ -1,6 +1,8 @@
 """twsbr_tools: record topics into rosbag2 bags, echo topics, and report on bags and runs.
 
-Console scripts: ``twsbr-record`` (:mod:`twsbr_tools.record`), ``twsbr-echo``
+Console scripts: ``twsbr-record`` (:mod:`twsbr_tools.record`; its bag writer
+:mod:`~twsbr_tools.bagwriter`, loss accounting :mod:`~twsbr_tools.loss`, ``--reindex``
+:mod:`~twsbr_tools.reindex`, the topics' types :mod:`~twsbr_tools.contract`), ``twsbr-echo``
 (:mod:`twsbr_tools.echo`), ``twsbr-report`` (:mod:`twsbr_tools.report`; its page:
 :mod:`~twsbr_tools.report_page`, :mod:`~twsbr_tools.report_plots`,
 :mod:`~twsbr_tools.animation`, :mod:`~twsbr_tools.scenario_table`). A page in headless
