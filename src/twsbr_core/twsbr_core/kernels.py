@@ -626,6 +626,165 @@ def linear_observer_integrate(
 
 
 # --------------------------------------------------------------------------------------------
+# The disturbance-aware observer: (7) with d(t) as oscillator states. ``dob``:
+# disturbance_observer.DISTURBANCE_OBSERVER (model, bounds, theta, k, p_max, the innovation
+# bound, the oscillators, L and A - L C). Its state z = [xi (DOB_STATES), Y (DOB_STATES), P,
+# alpha-hat] is laid out here and only here: xi = [xh (6, state order), (d_j, d_j') per
+# oscillator j]. A record has room for DOB_OSCILLATORS oscillators; the first n are used.
+DOB_OSCILLATORS = 6
+DOB_STATES = 6 + 2 * DOB_OSCILLATORS
+DOB_Y = DOB_STATES  # Y starts here
+DOB_GAIN = 2 * DOB_STATES  # P
+DOB_ALPHA = DOB_GAIN + 1  # alpha-hat
+DOB_STATE_SIZE = DOB_ALPHA + 1
+
+
+def disturbance_observer_state(
+    initial_estimate: tuple[float, ...], p0: float, initial_alpha: float
+) -> np.ndarray:
+    """z(0) = [xh(0), d = d' = 0, Y(0) = 0, P(0), alpha-hat(0)] (SI)."""
+    z = np.zeros(DOB_STATE_SIZE)
+    z[:6] = initial_estimate
+    z[DOB_GAIN] = p0
+    z[DOB_ALPHA] = initial_alpha
+    return z
+
+
+@jit
+def disturbance_observer_estimate(z: np.ndarray) -> tuple[tuple[float, ...], float, float]:
+    """(xh (x, psi, delta, x', psi', delta'), alpha-hat [rad], P) of observer state ``z``."""
+    return (z[0], z[1], z[2], z[3], z[4], z[5]), z[DOB_ALPHA], z[DOB_GAIN]
+
+
+@jit
+def disturbance_observer_disturbances(dob: Any, z: np.ndarray) -> tuple[float, float, float]:
+    """d-hat (x'' [m/s^2], psi'' [rad/s^2], delta'' [rad/s^2]): the oscillators by channel."""
+    dob = fields(dob)
+    d = np.zeros(3)
+    for j in range(dob["n_oscillators"]):
+        d[dob["channel"][j]] += z[6 + 2 * j]
+    return d[0], d[1], d[2]
+
+
+@jit
+def disturbance_observer_rhs(
+    dob: Any,
+    z: np.ndarray,
+    tau: float,
+    y_start: tuple[float, float, float],
+    y_rate: tuple[float, float, float],
+    u: tuple[float, float],
+    out: np.ndarray,
+) -> None:
+    """Right-hand side of the disturbance-aware observer into ``out`` (unscaled (7))::
+
+        xi'     = A xi + [0; F + G u + E d; 0] - L sat(C x~) - theta Y P Y^T C^T K C x~
+        Y'      = (A - L C) Y + [0; (dF/dalpha + dG/dalpha u) sigma'; 0]
+        P'      = theta P (1 - P Y^T C^T C Y)
+        alpha'  = -theta P Y^T C^T K C x~
+
+    with C x~ = xh1 - y(tau), y(tau) = y_start + y_rate tau, u = (C_psi, C_delta) held; F, G
+    through the prolongation at (xh, alpha-hat); oscillator j adds d_j to x2' of its channel
+    (E) and d_j'' = -omega_j^2 d_j. sat clips C x~ at +-innovation_bound in the rows of x2 and
+    of the oscillators (the positions take it whole).
+    """
+    dob = fields(dob)
+    theta, k, bound = dob["theta"], dob["k"], dob["innovation_bound"]
+    n_osc = dob["n_oscillators"]
+    n = 6 + 2 * n_osc
+    gain, sens = dob["gain"], dob["sensitivity"]
+    psi_s, w_s, rho_s, d_rho = saturate(dob["bounds"], z[1], z[4], z[DOB_ALPHA])
+    f1, f2, g11, g21, g32, df1, df2, dg11, dg21 = model_terms_and_alpha_terms(
+        dob["model"], psi_s, w_s, rho_s
+    )
+    u0, u1 = u
+    e0 = z[0] - (y_start[0] + y_rate[0] * tau)
+    e1 = z[1] - (y_start[1] + y_rate[1] * tau)
+    e2 = z[2] - (y_start[2] + y_rate[2] * tau)
+    s0 = max(-bound, min(bound, e0))
+    s1 = max(-bound, min(bound, e1))
+    s2 = max(-bound, min(bound, e2))
+    p = z[DOB_GAIN]
+    y0, y1, y2 = z[DOB_Y], z[DOB_Y + 1], z[DOB_Y + 2]
+    pq = p * k * (y0 * e0 + y1 * e1 + y2 * e2)  # P Y^T C^T K C x~
+    # xi' = A xi + [0; F + G u + E d; 0]
+    out[0], out[1], out[2] = z[3], z[4], z[5]
+    out[3] = f1 + g11 * u0
+    out[4] = f2 + g21 * u0
+    out[5] = g32 * u1
+    for j in range(n_osc):
+        i = 6 + 2 * j
+        out[3 + dob["channel"][j]] += z[i]
+        out[i] = z[i + 1]
+        out[i + 1] = -dob["omega2"][j] * z[i]
+    for i in range(n):
+        if i < 3:
+            injection = gain[i, 0] * e0 + gain[i, 1] * e1 + gain[i, 2] * e2
+        else:
+            injection = gain[i, 0] * s0 + gain[i, 1] * s1 + gain[i, 2] * s2
+        out[i] -= injection + theta * z[DOB_Y + i] * pq
+    # Y' = (A - L C) Y + Phi
+    for i in range(n):
+        acc = 0.0
+        for m in range(n):
+            acc += sens[i, m] * z[DOB_Y + m]
+        out[DOB_Y + i] = acc
+    out[DOB_Y + 3] += (df1 + dg11 * u0) * d_rho
+    out[DOB_Y + 4] += (df2 + dg21 * u0) * d_rho
+    for i in range(n, DOB_STATES):  # unused oscillators stay put
+        out[i] = 0.0
+        out[DOB_Y + i] = 0.0
+    out[DOB_GAIN] = theta * p * (1.0 - p * (y0 * y0 + y1 * y1 + y2 * y2))
+    out[DOB_ALPHA] = -theta * pq
+
+
+@jit
+def disturbance_observer_integrate(
+    dob: Any,
+    z: np.ndarray,
+    interval: float,
+    steps: int,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    u: tuple[float, float],
+) -> None:
+    """Advance the disturbance-aware observer in place, discretized like observer (7).
+
+    y goes linearly from ``y_prev`` to ``y``; u is held. After each RK4 substep P is capped at
+    p_max and alpha-hat projected on Theta, as in :func:`adaptive_observer_integrate`.
+    """
+    dob = fields(dob)
+    h = interval / steps
+    dy = measurement_rates(interval, y_prev, y)
+    alpha_bound = dob["bounds"]["alpha"]
+    p_max = dob["p_max"]
+    n = z.shape[0]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    stage = np.empty(n)
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for i in range(steps):
+        tau = i * h
+        disturbance_observer_rhs(dob, z, tau, y_prev, dy, u, k1)
+        for j in range(n):
+            stage[j] = z[j] + hh * k1[j]
+        disturbance_observer_rhs(dob, stage, tau + hh, y_prev, dy, u, k2)
+        for j in range(n):
+            stage[j] = z[j] + hh * k2[j]
+        disturbance_observer_rhs(dob, stage, tau + hh, y_prev, dy, u, k3)
+        for j in range(n):
+            stage[j] = z[j] + h * k3[j]
+        disturbance_observer_rhs(dob, stage, tau + h, y_prev, dy, u, k4)
+        for j in range(n):
+            z[j] = z[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        z[DOB_GAIN] = min(z[DOB_GAIN], p_max)
+        z[DOB_ALPHA] = max(-alpha_bound, min(alpha_bound, z[DOB_ALPHA]))
+
+
+# --------------------------------------------------------------------------------------------
 # References: trapezoidal moves (table: reference.MOVE). ``ref``: reference.REFERENCE.
 # A reference sample is three (value, rate, acceleration) triples: x_r, psi_ref, delta_r.
 @jit
