@@ -58,6 +58,7 @@ import numpy as np
 from . import kernels
 from .baseline import LINEAR_OBSERVER, LQR, LinearObserver, LqrController
 from .control import SLIDING_MODE, Command, ControlLaw, SlidingModeController, limited_command
+from .disturbance_observer import DISTURBANCE_OBSERVER, DisturbanceObserver
 from .kernels import FALL_PITCH as FALL_PITCH  # the fall rule, re-exported with the loop
 from .kernels import fallen as fallen
 from .models import make_model
@@ -96,11 +97,14 @@ def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator)
     )
 
 
-def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver:
-    """Observer (7), or the baseline's linear observer when the law is ``lqr``."""
+def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver | DisturbanceObserver:
+    """Observer (7), the baseline's linear observer when the law is ``lqr``, or (7) with the
+    disturbance model when ``observer.disturbance_model`` names frequencies."""
     model = make_model(scenario.control_model, scenario.robot)
     if scenario.controller.law == "lqr":
         return LinearObserver(model, scenario.observer)
+    if scenario.disturbance_model.active:
+        return DisturbanceObserver(model, scenario.observer, scenario.disturbance_model)
     return AdaptiveObserver(model, scenario.observer)
 
 
@@ -321,6 +325,8 @@ class ClosedLoop:
         if baseline != isinstance(controller, LqrController):
             raise ValueError("the LQR baseline needs both its observer and its controller")
         adaptive, linear = (None, observer) if baseline else (observer, None)
+        dob = adaptive if isinstance(adaptive, DisturbanceObserver) else None
+        adaptive = None if dob is not None else adaptive
         sliding, lqr = (None, controller) if baseline else (controller, None)
         record = kernels.record(
             ROBOT,
@@ -328,10 +334,12 @@ class ClosedLoop:
             sampling=observer.sampling,
             observer=_gains_or_zero(adaptive, ADAPTIVE_OBSERVER),
             linear_observer=_gains_or_zero(linear, LINEAR_OBSERVER),
+            disturbance_observer=_gains_or_zero(dob, DISTURBANCE_OBSERVER),
             reference=self.reference.params,
             controller=_gains_or_zero(sliding, SLIDING_MODE),
             lqr=_gains_or_zero(lqr, LQR),
             baseline=baseline,
+            disturbance_aware=dob is not None,
             torque_limit=controller.config.torque_limit,
             step_ns=self.step_ns,
             n_samples=self.n_samples,
@@ -342,6 +350,7 @@ class ClosedLoop:
             plant_state=plant.state,
             adaptive_state=adaptive.initial_state() if adaptive else 0.0,
             linear_state=linear.initial_state() if linear else 0.0,
+            disturbance_state=dob.initial_state() if dob else 0.0,
         )
         tables = RobotTables(
             plant.slope.changes_array(),
@@ -361,10 +370,12 @@ ROBOT = kernels.struct(
     ("sampling", SAMPLING),
     ("observer", ADAPTIVE_OBSERVER),
     ("linear_observer", LINEAR_OBSERVER),
+    ("disturbance_observer", DISTURBANCE_OBSERVER),
     ("reference", REFERENCE),
     ("controller", SLIDING_MODE),
     ("lqr", LQR),
     ("baseline", np.bool_),  # LQR + Luenberger observer instead of a sliding mode + (7)
+    ("disturbance_aware", np.bool_),  # (7) with the disturbance model instead of (7)
     ("torque_limit", np.float64),  # phase 5, per wheel [N m]
     ("step_ns", np.int64),  # control period [ns]
     ("n_samples", np.int64),
@@ -375,6 +386,7 @@ ROBOT = kernels.struct(
     ("plant_state", np.float64, (6,)),  # true state, state order (SI)
     ("adaptive_state", np.float64, (kernels.ADAPTIVE_STATE_SIZE,)),  # z of observer (7)
     ("linear_state", np.float64, (6,)),  # x-hat of the linear observer
+    ("disturbance_state", np.float64, (kernels.DOB_STATE_SIZE,)),  # z of the disturbance-aware
 )
 
 
@@ -423,6 +435,14 @@ def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.nd
             )
         estimate = (x_hat[0], x_hat[1], x_hat[2], x_hat[3], x_hat[4], x_hat[5])
         alpha_hat, gain = 0.0, math.nan
+    elif robot["disturbance_aware"]:
+        z = robot["disturbance_state"]
+        interval, steps, y_prev = kernels.take_measurement(robot["sampling"], z, t, y)
+        if steps > 0:
+            kernels.disturbance_observer_integrate(
+                robot["disturbance_observer"], z, interval, steps, y_prev, y, u
+            )
+        estimate, alpha_hat, gain = kernels.disturbance_observer_estimate(z)
     else:
         z = robot["adaptive_state"]
         interval, steps, y_prev = kernels.take_measurement(robot["sampling"], z, t, y)

@@ -34,6 +34,7 @@ from typing import Any
 import yaml
 
 from .control import ControllerConfig
+from .disturbance_observer import DisturbanceModel
 from .observer import ObserverConfig
 from .params import TABLE_1, ConfigError, RobotParameters
 from .plant import Sinusoid, SlopeProfile
@@ -59,6 +60,8 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     psi_reference: str = "exact"
     observer: ObserverConfig = field(default_factory=ObserverConfig)
+    #: Frequencies the observer models (beyond the paper); none: observer (7).
+    disturbance_model: DisturbanceModel = DisturbanceModel()
     x_reference: Profile = Profile()
     delta_reference: Profile = Profile()
     slope: SlopeProfile = SlopeProfile()
@@ -71,6 +74,11 @@ class Scenario:
     def __post_init__(self) -> None:
         if self.alpha_limit is None:
             object.__setattr__(self, "alpha_limit", self.controller.bounds.alpha)
+        if self.disturbance_model.active and self.controller.law == "lqr":
+            raise ConfigError(
+                "'observer.disturbance_model' extends observer (7); the lqr law has a linear "
+                "observer without it"
+            )
         samples = self.duration * self.control_rate
         if samples > MAX_SAMPLES:
             raise ConfigError(
@@ -173,6 +181,7 @@ def scenario_from_values(values: Mapping[str, Any]) -> Scenario:
         mismatch=dict(parts.get("mismatch", {})),
         controller=make(ControllerConfig, "controller", bounds=bounds),
         observer=make(ObserverConfig, "observer", bounds=bounds),
+        disturbance_model=make(DisturbanceModel, "disturbance_model"),
         x_reference=make(Profile, "x_reference"),
         delta_reference=make(Profile, "delta_reference"),
         slope=make(SlopeProfile, "slope"),

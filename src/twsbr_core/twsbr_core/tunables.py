@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .control import LAWS, ControllerConfig
+from .disturbance_observer import DisturbanceModel
 from .models import MODELS
 from .observer import ObserverConfig
 from .params import ConfigError, RobotParameters
@@ -279,6 +280,7 @@ def _owners() -> dict[str, type]:
         "": Scenario, "controller": ControllerConfig, "observer": ObserverConfig,
         "bounds": ProlongationBounds, "robot": RobotParameters, "x_reference": Profile,
         "delta_reference": Profile, "slope": SlopeProfile,
+        "disturbance_model": DisturbanceModel,
     }  # fmt: skip
 
 
@@ -472,6 +474,12 @@ _ROWS: list[Tunable] = [
     Tunable("observer.start_at_measurement", BOOL, "", "true: the positions of xh(0) are the "
             "first measurement (velocities and alpha-hat keep theirs).",
             field="observer.start_at_measurement"),
+    # Beyond the paper: the disturbance-aware observer (disturbance_observer.py).
+    *(Tunable(f"observer.disturbance_model.{channel}", FLOATS, "rad/s", "Known angular "
+              f"frequencies of sinusoidal disturbances on {channel}'': each adds an oscillator "
+              "to observer (7) (amplitude and phase estimated); none on every channel: "
+              "observer (7).", positive(1e4), field=f"disturbance_model.{channel}")
+      for channel in ("x", "psi", "delta")),
     # --- scenario: reference -------------------------------------------------------------
     Tunable("reference.alpha_limit", FLOAT, "rad", "|alpha-hat| is clamped here before "
             "psi_ref is computed, so a wild estimate cannot ask for a wild lean.",

@@ -17,6 +17,10 @@
       # initial_estimate: [0.1, 0.24, 0.5, 0.5, 0.5, 0.0] # [m, rad, rad, m/s, rad/s, rad/s] [-1000, 1000], 6 values; unset: the scenario's value
       # initial_alpha: 0.0                   # [rad] [-1.5, 1.5]; unset: the scenario's value
       # start_at_measurement: false          # unset: the scenario's value
+      # disturbance_model:
+        # x: []                              # [rad/s] (0, 10000]; unset: the scenario's value
+        # psi: []                            # [rad/s] (0, 10000]; unset: the scenario's value
+        # delta: []                          # [rad/s] (0, 10000]; unset: the scenario's value
     command_wait_timeout: 5.0                # [s] [0, 3600]
     diagnostics_period: 1.0                  # [s] [0, 3600]
     clock_from_stamps: true

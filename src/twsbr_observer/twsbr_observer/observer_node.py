@@ -1,5 +1,8 @@
 """Observer node: ROS adapter around ``twsbr_core.observer.AdaptiveObserver`` (eq. (7)-(8)).
 
+With ``observer.disturbance_model.*`` frequencies it runs
+``twsbr_core.disturbance_observer.DisturbanceObserver`` instead (the same topics).
+
 Subscribes ``measured_positions`` (JointState x [m], psi [rad], delta [rad]) and
 ``control_effort`` (JointState effort [C_psi, C_delta, C_L, C_R] [N m]); publishes, stamped
 with the measurement's stamp t_k:
@@ -74,8 +77,10 @@ MAX_BUFFERED = 200
 PARAMETERS = (
     'scenario', 'rate', 'control.model', 'control.law', 'observer.theta', 'observer.p0',
     'observer.output_gain', 'observer.max_substep', 'observer.initial_estimate',
-    'observer.initial_alpha', 'observer.start_at_measurement', 'command_wait_timeout',
-    'diagnostics_period', 'clock_from_stamps',
+    'observer.initial_alpha', 'observer.start_at_measurement',
+    'observer.disturbance_model.x', 'observer.disturbance_model.psi',
+    'observer.disturbance_model.delta', 'command_wait_timeout', 'diagnostics_period',
+    'clock_from_stamps',
 )
 
 

@@ -71,7 +71,9 @@ _INERT_ROWS = RobotTables(
 
 
 @functools.lru_cache(maxsize=64)
-def _design(control_model: str, robot: Any, controller: Any, observer: Any) -> tuple[Any, Any]:
+def _design(
+    control_model: str, robot: Any, controller: Any, observer: Any, disturbance_model: Any
+) -> tuple[Any, Any]:
     """(observer, controller) of every scenario with these fields, designed once (a Monte
     Carlo set shares one design); the batch only reads their initial records."""
     scenario = Scenario(
@@ -81,6 +83,7 @@ def _design(control_model: str, robot: Any, controller: Any, observer: Any) -> t
         robot=robot,
         controller=controller,
         observer=observer,
+        disturbance_model=disturbance_model,
     )
     return build_observer(scenario), build_controller(scenario)
 
@@ -88,7 +91,11 @@ def _design(control_model: str, robot: Any, controller: Any, observer: Any) -> t
 def _pack(scenario: Scenario) -> CompiledRobot:
     """``scenario``'s loop (its own plant and reference, the shared design), compiled."""
     observer, controller = _design(
-        scenario.control_model, scenario.robot, scenario.controller, scenario.observer
+        scenario.control_model,
+        scenario.robot,
+        scenario.controller,
+        scenario.observer,
+        scenario.disturbance_model,
     )
     loop = ClosedLoop(
         build_plant(scenario),
