@@ -13,13 +13,23 @@ import pytest
 from twsbr_core.loop import COLUMNS
 from twsbr_core.scenario import load_scenario
 from twsbr_offline.metrics import SCENARIO_1_BOUNDS
-from twsbr_offline.simulation import simulate
+from twsbr_offline.simulation import SimulationResult, simulate
 
 DURATION_S = 25.0
 
 
 #: Columns that must match the offline simulator (state, estimate, reference, torques).
 PARITY_COLUMNS = [c for c in COLUMNS if c not in ('s_2',)]
+
+
+def assert_parity(graph: np.ndarray, offline: SimulationResult) -> None:
+    """The graph's time series equals the offline run's in :data:`PARITY_COLUMNS` (1e-6)."""
+    assert len(graph) == len(offline.data)
+    for name in PARITY_COLUMNS:
+        a, b = offline.column(name), graph[name]
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        ok = ~np.isnan(a)
+        assert np.max(np.abs(a[ok] - b[ok]), initial=0.0) <= 1e-6, name
 
 
 @pytest.mark.ros
@@ -41,12 +51,7 @@ def test_lockstep_graph_matches_offline(ros_env: dict[str, str], tmp_path: Path)
     graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
     assert list(graph.dtype.names) == list(COLUMNS)
     offline = simulate(load_scenario('paper_scenario_1').with_overrides(duration=DURATION_S))
-    assert len(graph) == len(offline.data)
-    for name in PARITY_COLUMNS:
-        a, b = offline.column(name), graph[name]
-        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
-        ok = ~np.isnan(a)
-        assert np.max(np.abs(a[ok] - b[ok]), initial=0.0) <= 1e-6, name
+    assert_parity(graph, offline)
 
 
 @pytest.mark.ros
@@ -69,3 +74,30 @@ def test_lqr_baseline_runs_in_the_graph_like_offline(
     assert np.all(graph['alpha_hat'] == 0.0)  # the baseline has no slope estimate
     for name in ('x', 'psi', 'x_hat', 'psi_dot_hat', 'c_psi', 'c_delta'):
         np.testing.assert_allclose(graph[name], offline.column(name), rtol=0, atol=1e-6)
+
+
+@pytest.mark.ros
+def test_disturbance_aware_observer_runs_in_the_graph_like_offline(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """``--observer-disturbance-model-*`` gives the observer node the disturbance model."""
+    out = tmp_path / 'dob'
+    model = {'x': [3.0], 'psi': [2.0], 'delta': [5.0]}
+    flags = [a for ch, w in model.items()
+             for a in (f'--observer-disturbance-model-{ch}', *map(str, w))]
+    cmd = [
+        sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_2',
+        '--mode', 'lockstep', '--duration', '3', *flags, '--timeout', '60', '--no-figures',
+        '--out', str(out),
+    ]
+    proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
+    overrides = {f'observer.disturbance_model.{ch}': w for ch, w in model.items()}
+    offline = simulate(
+        load_scenario('paper_scenario_2', overrides).with_overrides(duration=3.0)
+    )
+    default = simulate(load_scenario('paper_scenario_2').with_overrides(duration=3.0))
+    # The graph ran the disturbance-aware observer, not (7): its estimates differ from (7)'s.
+    assert np.max(np.abs(graph['alpha_hat'] - default.column('alpha_hat'))) > 1e-3
+    assert_parity(graph, offline)
