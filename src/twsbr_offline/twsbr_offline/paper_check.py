@@ -200,11 +200,12 @@ def render(figures_dir: Path | None = None, figures_link: str = "docs/figures") 
         )
     lines += [
         "",
-        "Scenario 2 does not meet the scenario-1 bounds, and cannot with observer (7) as",
-        "published: its d2 = -0.2 cos(2t) rad/s^2 on the pitch acceleration (ten times",
-        "scenario 1's) looks to the observer exactly like a slope oscillating by about",
-        "+-0.008 rad at 2 rad/s, well inside the adaptation bandwidth (~theta); and its",
-        "d1 = -0.2 sin(3t) m/s^2 is unmatched (one torque for x and psi), so x moves by a few cm.",
+        "Scenario 2 does not meet the scenario-1 bounds with observer (7) (the default): its",
+        "d2 = -0.2 cos(2t) rad/s^2 on the pitch acceleration (ten times scenario 1's) looks",
+        "to the observer exactly like a slope oscillating by about +-0.008 rad at 2 rad/s, well",
+        "inside the adaptation bandwidth (~theta); and its d1 = -0.2 sin(3t) m/s^2 is unmatched",
+        "(one torque for x and psi), so x moves by a few cm. With the disturbance frequencies",
+        "known (`observer.disturbance_model`) it meets them on the derived model (section 6).",
         "",
     ]
     if figures_dir is not None:
