@@ -35,6 +35,8 @@ from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_core.tunables import tunable
 
 from .analysis import closed_loop_jacobian
+from .frequencies import estimate_model, find_peaks
+from .frequencies import overrides as frequency_overrides
 from .metrics import (
     SCENARIO_1_BOUNDS,
     result_metrics,
@@ -62,11 +64,36 @@ def known_frequencies(scenario: Scenario) -> dict[str, list[float]]:
     return {f"observer.disturbance_model.{ch}": w for ch, w in found.items()}
 
 
-def _run(name: str, plant: str, aware: bool) -> SimulationResult:
-    scenario = load_scenario(name)
-    if aware:
-        scenario = load_scenario(name, known_frequencies(scenario))
-    return simulate(scenario.with_overrides(plant=plant))
+#: The observers compared: (7), (7) with the scenario's own frequencies, (7) with the
+#: frequencies estimated from the (7) run (:mod:`twsbr_offline.frequencies`).
+OBSERVERS = {"7": "(7)", "known": "disturbance model, known", "estimated":
+             "disturbance model, estimated"}  # fmt: skip
+
+
+def _runs() -> dict[tuple[str, str, str], SimulationResult]:
+    """(scenario, plant, observer) -> run: scenario 2 with every observer, scenario 1 with the
+    known frequencies."""
+    runs = {}
+    for name, observers in (("paper_scenario_2", OBSERVERS), ("paper_scenario_1", ("known",))):
+        for plant in PLANTS:
+            for observer in observers:
+                if observer == "7":
+                    values = {}
+                elif observer == "known":
+                    values = known_frequencies(load_scenario(name))
+                else:
+                    found = find_peaks(result_series(runs[(name, plant, "7")]), make_model(plant))
+                    values = frequency_overrides(estimate_model(found))
+                runs[(name, plant, observer)] = simulate(
+                    load_scenario(name, values).with_overrides(plant=plant)
+                )
+    return runs
+
+
+def _frequencies(scenario: Scenario) -> str:
+    """The modelled frequencies of ``scenario`` as text (x, psi, delta)."""
+    model = scenario.disturbance_model
+    return ", ".join(f"{w:.4g}" for name in ("x", "psi", "delta") for w in getattr(model, name))
 
 
 def after_settle(result: SimulationResult) -> tuple[float, int, list[float]]:
@@ -137,14 +164,8 @@ def _eq18_section() -> list[str]:
     ]
 
 
-def _scenario_2_section() -> tuple[list[str], dict[str, SimulationResult]]:
-    runs = {
-        (name, plant, aware): _run(name, plant, aware)
-        for name in ("paper_scenario_2", "paper_scenario_1")
-        for plant in PLANTS
-        for aware in (False, True)
-        if name == "paper_scenario_2" or aware
-    }
+def _scenario_2_section() -> tuple[list[str], dict[tuple[str, str, str], SimulationResult]]:
+    runs = _runs()
     s2 = load_scenario("paper_scenario_2")
     d2 = max(abs(t.amplitude) for t in s2.disturbance if t.channel == 1)
     sens = slope_sensitivity("physical")
@@ -187,7 +208,7 @@ def _scenario_2_section() -> tuple[list[str], dict[str, SimulationResult]]:
         "| samples outside 0.005 rad there | scenario-1 bounds |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for (name, plant, aware), result in runs.items():
+    for (name, plant, observer), result in runs.items():
         m = result_metrics(result)
         verdict = run_verdict(result_series(result), m)
         settle = m["alpha_settle_s"]
@@ -199,28 +220,55 @@ def _scenario_2_section() -> tuple[list[str], dict[str, SimulationResult]]:
         fell = "no"
         if m["fell"]:
             fell = f"yes (t = {verdict.fall_time_s:.2f} s)"
+        label = OBSERVERS[observer]
+        if observer != "7":
+            label += f" ({_frequencies(result.scenario)} rad/s)"
         lines.append(
-            f"| {name}/{plant} | {'disturbance model' if aware else '(7)'} | {fell} | "
+            f"| {name}/{plant} | {label} | {fell} | "
             f"{_fmt(m['x_max_abs_error_m'])} | "
             f"{'-' if m['fell'] else ('never' if settle is None else f'{settle:.2f}')} | "
             f"{late} | {verdict.result} |"
         )
+    s1_run = simulate(load_scenario("paper_scenario_1"))
+    s1_found = estimate_model(find_peaks(result_series(s1_run), make_model("physical")))
+    s1_true = _frequencies(load_scenario("paper_scenario_1", known_frequencies(s1_run.scenario)))
+    s2_found = runs[("paper_scenario_2", "physical", "estimated")].scenario
+    s1_estimate = _frequencies(load_scenario("paper_scenario_1", frequency_overrides(s1_found)))
+    lines += [
+        "",
+        "Known or estimated: `python -m twsbr_offline.frequencies RUN` finds the frequencies in "
+        "a run with",
+        "observer (7) (a run folder or its `timeseries.csv`, offline, from the graph or a "
+        "robot): the peaks",
+        "of the spectrum of eq. (1)'s residual along (7)'s own estimates, "
+        "d/dt x2-hat - F - G u, per channel.",
+        f"From scenario 2's run it finds {_frequencies(s2_found)} rad/s (x, psi, delta; true: "
+        f"{_frequencies(load_scenario('paper_scenario_2', known_frequencies(s2)))}), the rows "
+        "\"estimated\" above.",
+        f"From scenario 1's it finds {s1_estimate} rad/s (true: {s1_true}): the strongest "
+        "pitch peak is at d1's",
+        "frequency; scenario 1's pitch disturbance (amplitude 0.02) is only the second "
+        "(`--per-channel 2`).",
+    ]
     s1_gain = _largest_gain("paper_scenario_1")
     s2_gain = _largest_gain("paper_scenario_2")
-    paper_aware = runs[("paper_scenario_2", "paper", True)]
+    paper_aware = runs[("paper_scenario_2", "paper", "known")]
     paper_max, paper_n, paper_times = after_settle(paper_aware)
+    paper_est = runs[("paper_scenario_2", "paper", "estimated")]
+    est_passed = run_verdict(result_series(paper_est), result_metrics(paper_est)).passed
     times = ", ".join(f"{v:.2f}" for v in paper_times)
     lines += [
         "",
         "On the derived model (the default plant) scenario 2 meets the bounds with the "
         "disturbance model.",
-        "On the printed model it balances and keeps x within the bound, and the slope error "
-        f"is within {SCENARIO_1_BOUNDS.alpha_error_rad:g} rad",
+        "On the printed model with the known frequencies it balances and keeps x within the "
+        f"bound, and the slope error is within {SCENARIO_1_BOUNDS.alpha_error_rad:g} rad",
         f"2 s after the ramp except for {paper_n} single samples (t = {times} s, up to "
         f"{paper_max:.4f} rad);",
         "the bound (within it from then on) reads them as a settle time of "
-        f"{_fmt(result_metrics(paper_aware)['alpha_settle_s'], 2)} s. Measured, not analysed "
-        "further.",
+        f"{_fmt(result_metrics(paper_aware)['alpha_settle_s'], 2)} s; with the estimated "
+        f"ones it {'passes' if est_passed else 'fails'}: the margin is that thin. Measured, not "
+        "analysed further.",
         "Scenario 1's disturbances are pi times faster (3 pi, 2 pi, 5 pi rad/s, at or above the "
         "observer's",
         f"poles): the injection gain grows to {s1_gain:.3g} (largest entry of L; "
@@ -243,7 +291,7 @@ def _largest_gain(name: str) -> float:
     return float(np.max(np.abs(gain)))
 
 
-def _x_bound_section(runs: dict[tuple[str, str, bool], SimulationResult]) -> list[str]:
+def _x_bound_section(runs: dict[tuple[str, str, str], SimulationResult]) -> list[str]:
     s2 = load_scenario("paper_scenario_2")
     peaks = {}
     for plant in PLANTS:
@@ -267,11 +315,11 @@ def _x_bound_section(runs: dict[tuple[str, str, bool], SimulationResult]) -> lis
         "",
         f"All below {SCENARIO_1_BOUNDS.x_error_m:g} m. In closed loop with observer (7) the "
         "coupled law reaches "
-        f"{_fmt(x_of[('paper_scenario_2', 'physical', False)])} m on the derived",
-        f"model and {_fmt(x_of[('paper_scenario_2', 'paper', False)])} m on the printed one; "
+        f"{_fmt(x_of[('paper_scenario_2', 'physical', '7')])} m on the derived",
+        f"model and {_fmt(x_of[('paper_scenario_2', 'paper', '7')])} m on the printed one; "
         "with the disturbance model "
-        f"{_fmt(x_of[('paper_scenario_2', 'physical', True)])} m and",
-        f"{_fmt(x_of[('paper_scenario_2', 'paper', True)])} m (section 6). What pushes x past "
+        f"{_fmt(x_of[('paper_scenario_2', 'physical', 'known')])} m and",
+        f"{_fmt(x_of[('paper_scenario_2', 'paper', 'known')])} m (section 6). What pushes x past "
         "the bound with (7) is the",
         "estimation error (d1 is unmatched: one torque for x and psi, so x moves while psi is "
         "held), not the bound.",
@@ -279,12 +327,12 @@ def _x_bound_section(runs: dict[tuple[str, str, bool], SimulationResult]) -> lis
     ]
 
 
-def _deviation_table(runs: dict[tuple[str, str, bool], SimulationResult]) -> list[str]:
+def _deviation_table(runs: dict[tuple[str, str, str], SimulationResult]) -> list[str]:
     bounds, obs = ProlongationBounds(), ObserverConfig()
     ctrl = ControllerConfig()
     default_runs = [
         simulate(load_scenario("paper_scenario_1")),
-        runs[("paper_scenario_2", "physical", False)],
+        runs[("paper_scenario_2", "physical", "7")],
     ]
     alpha_max = max(float(np.max(np.abs(r.column("alpha_hat")))) for r in default_runs)
     p_max = max(float(np.max(r.column("P"))) for r in default_runs)
