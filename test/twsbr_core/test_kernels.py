@@ -25,14 +25,16 @@ from twsbr_core.models import (
 )
 from twsbr_core.observer import SAMPLING
 from twsbr_offline.simulation import simulate
-from twsbr_testing.scenarios import scenario_with_everything
+from twsbr_testing.scenarios import scenario_with_devices, scenario_with_everything
 
 torques = st.floats(-500.0, 500.0)
 
 
-def test_plain_python_fallback_runs_the_same_logic(tmp_path: Path) -> None:
-    """NUMBA_DISABLE_JIT=1 runs kernels.py as Python: the same numbers (no fastmath)."""
-    scenario = scenario_with_everything("coupled", duration=0.3)
+@pytest.mark.parametrize("make", [scenario_with_everything, scenario_with_devices])
+def test_plain_python_fallback_runs_the_same_logic(tmp_path: Path, make) -> None:  # noqa: ANN001
+    """NUMBA_DISABLE_JIT=1 runs kernels.py as Python: the same numbers (no fastmath), with and
+    without the motor and sensor models."""
+    scenario = make("coupled", duration=0.3)
     compiled = simulate(scenario).data
     (tmp_path / "scenario.pkl").write_bytes(pickle.dumps(scenario))
     code = (

@@ -124,6 +124,18 @@ def test_shipped_scenarios_are_within_every_range() -> None:
         (_minimal(duration=3600.0, rate=1000.0), f"at most {MAX_SAMPLES} samples"),
         (_minimal(control={"sliding_poles": [-1.0, 2.0, -3.0]}),
          "'control.sliding_poles[1]' must be in [-10000, 0) 1/s, got 2.0"),
+        (_minimal(actuator={"delay": -0.01}), "'actuator.delay' must be in [0, 0.25] s, got -0.01"),
+        (_minimal(actuator={"dealy": 0.01}),
+         "unknown key 'actuator.dealy'; did you mean 'actuator.delay'?"),
+        (_minimal(actuator={"torque_limit": 0.0}),
+         "'actuator.torque_limit' must be in (0, 10000] N m, got 0.0"),
+        (_minimal(rate=1000.0, actuator={"delay": 0.1}),
+         "'actuator.delay' must be at most 62 control periods (0.062 s at 1000 Hz), got 0.1"),
+        (_minimal(sensors={"encoder_resolution": 10.5}),
+         "'sensors.encoder_resolution' must be an integer, got 10.5"),
+        (_minimal(sensors={"pitch_noise_std": math.inf}),
+         "'sensors.pitch_noise_std' must be finite, got inf"),
+        (_minimal(sensors={"imu_noise": 1e-3}), "unknown key 'sensors.imu_noise'; did you mean"),
     ],
 )
 def test_bad_values_are_refused_naming_the_key(data, message) -> None:
@@ -173,6 +185,17 @@ def test_reference_alpha_limit_has_a_home_of_its_own() -> None:
     # Unset: the prolongation bound (what it always was).
     fallback = scenario_from_mapping(_minimal(control={"bounds": {"alpha": 0.5}}))
     assert fallback.alpha_limit == 0.5
+
+
+def test_the_motor_limit_is_the_controllers_unless_set() -> None:
+    """actuator.torque_limit (what the motors clamp to) defaults to control.torque_limit
+    (what the law assumes), in a scenario and for a node that reads the scenario."""
+    unset = scenario_from_mapping(_minimal(control={"torque_limit": 20.0}))
+    assert unset.actuator.torque_limit == 20.0
+    assert scenario_value(unset, "actuator.torque_limit") == 20.0
+    own = scenario_from_mapping(_minimal(control={"torque_limit": 20.0},
+                                         actuator={"torque_limit": 12.0}))
+    assert own.actuator.torque_limit == 12.0 and own.controller.torque_limit == 20.0
 
 
 def test_flags_parse_through_the_rows() -> None:

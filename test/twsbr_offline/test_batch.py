@@ -16,7 +16,7 @@ from twsbr_core.loop import COLUMNS, ClosedLoop
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_offline.batch import simulate_batch
 from twsbr_offline.simulation import simulate
-from twsbr_testing.scenarios import scenario_with_everything
+from twsbr_testing.scenarios import scenario_with_devices, scenario_with_everything
 
 
 def class_loop(scenario: Scenario) -> np.ndarray:
@@ -36,6 +36,18 @@ def test_compiled_loop_equals_the_classes_bit_for_bit(law: str) -> None:
     result = simulate(scenario)
     assert result.data.shape[1] == len(COLUMNS)
     assert _same(result.data, expected), np.nanmax(np.abs(result.data - expected))
+
+
+@pytest.mark.parametrize("law", ["coupled", "paper", "lqr"])
+def test_motor_and_sensor_models_run_the_same_in_every_coding(law: str) -> None:
+    """Delay, lag, torque-speed curve, motor clamp, encoders, IMU and jitter: the classes, a
+    single run and a batch give the same numbers bit for bit."""
+    scenario = scenario_with_devices(law)
+    expected = class_loop(scenario)
+    assert _same(simulate(scenario).data, expected), law
+    batch = list(simulate_batch([scenario, scenario_with_everything(law)], chunk_size=2))
+    assert _same(batch[0].data, expected)
+    assert not _same(batch[1].data[: len(expected)], expected[: len(batch[1].data)])
 
 
 def test_paper_model_and_eq18_reference_through_the_compiled_loop() -> None:

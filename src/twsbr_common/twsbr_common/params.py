@@ -67,11 +67,11 @@ _TYPES = {
 def unset_text(row: Tunable, has_scenario: bool = True) -> str:
     """What an unset parameter of ``row`` means on a node (with a ``scenario`` parameter, or
     not), for descriptions and params files."""
-    if row.in_scenario:
-        return "the scenario's value" if has_scenario else 'the default'
+    if row.in_scenario and has_scenario:
+        return "the scenario's value"
     if row.unset_from:
         return f'the value of {row.unset_from}'
-    return row.unset
+    return 'the default' if row.in_scenario else row.unset
 
 
 def descriptor(row: Tunable, has_scenario: bool = True) -> ParameterDescriptor:
@@ -130,9 +130,10 @@ def refuse_unknown(node: Node, overrides: Mapping[str, Any]) -> None:
 class NodeParameters(Mapping[str, Any]):
     """The values of one node's tunables.
 
-    ``params[name]`` is the set value; unset, the value of the row's ``unset_from`` tunable,
-    or for a scenario tunable the scenario's value (a node without a scenario: the table's
-    default), or the node-only row's default (``None`` when it has none: the node decides).
+    ``params[name]`` is the set value; unset, for a scenario tunable the scenario's value,
+    else the value of the row's ``unset_from`` tunable, else the row's default (a scenario
+    tunable on a node without a scenario: the table's; ``None`` when it has none: the node
+    decides).
     """
 
     def __init__(self, names: Sequence[str], values: Mapping[str, Any]) -> None:
@@ -159,10 +160,10 @@ class NodeParameters(Mapping[str, Any]):
         if value is not None:
             return value
         row = tunable(name)
+        if row.in_scenario and 'scenario' in self._names:
+            return scenario_value(self.scenario, name)  # resolves the scenario's own unset_from
         if row.unset_from:
             return self._resolve(row.unset_from)
-        if row.in_scenario and 'scenario' in self._names:
-            return scenario_value(self.scenario, name)
         default = row.default_value()
         return None if default is UNSET else default
 

@@ -316,6 +316,74 @@ def disturbance_at(terms: Any, time: float) -> tuple[float, float, float]:
 
 
 # --------------------------------------------------------------------------------------------
+# Commands in flight (commands.COMMAND_QUEUE): a ring of commands stamped in integer ns.
+#: Instants closer than this [s] are one instant (every stamp is a whole nanosecond).
+SNAP = 0.5e-9
+
+
+@jit
+def queue_push(
+    queue: Any, stamp_ns: int, c_psi: float, c_delta: float, c_left: float, c_right: float
+) -> bool:
+    """Append a command [N m] stamped ``stamp_ns``; False (and nothing kept) when the stamp
+    is not after the newest one's (a repeat)."""
+    queue = fields(queue)
+    stamps = queue["stamp_ns"]
+    capacity = stamps.shape[0]
+    n = queue["pushed"]
+    if n > 0 and stamp_ns <= stamps[(n - 1) % capacity]:
+        return False
+    slot = n % capacity
+    stamps[slot] = stamp_ns
+    queue["c_psi"][slot] = c_psi
+    queue["c_delta"][slot] = c_delta
+    queue["c_left"][slot] = c_left
+    queue["c_right"][slot] = c_right
+    queue["pushed"] = n + 1
+    return True
+
+
+@jit
+def command_pieces(queue: Any, delay_ns: int, t0: float, duration: float, out: np.ndarray) -> int:
+    """Split [t0, t0 + duration] [s] where the acting command changes; the number of pieces.
+
+    Command j (stamp t_j) acts on [t_j + delay, t_{j+1} + delay); row i of ``out`` (at least
+    the queue's capacity + 1 rows of 3) gets (start [s], length [s], slot of the acting
+    command, -1 before the first acts). Instants within :data:`SNAP` of a piece's start or end
+    do not split (a delay of whole periods gives one piece), and a single piece has length
+    ``duration`` exactly. A command older than the ring keeps stands for the ones before it.
+    """
+    queue = fields(queue)
+    stamps = queue["stamp_ns"]
+    capacity = stamps.shape[0]
+    total = queue["pushed"]
+    oldest = max(0, total - capacity)
+    t1 = t0 + duration
+    j = total - 1  # the newest command that acts at t0
+    while j >= oldest and (stamps[j % capacity] + delay_ns) / 1e9 > t0 + SNAP:
+        j -= 1
+    if j < oldest and oldest > 0:
+        j = oldest
+    n = 0
+    start = t0
+    while n < out.shape[0]:
+        end = t1
+        if j + 1 < total:
+            switch = (stamps[(j + 1) % capacity] + delay_ns) / 1e9
+            if switch < t1 - SNAP:
+                end = switch
+        out[n, 0] = start
+        out[n, 1] = duration if (start == t0 and end == t1) else end - start
+        out[n, 2] = j % capacity if j >= 0 else -1
+        n += 1
+        if end == t1:
+            break
+        start = end
+        j += 1
+    return n
+
+
+# --------------------------------------------------------------------------------------------
 # The plant: eq. (1) + d(t), RK4 at a fixed step. ``plant``: plant.PLANT.
 @jit
 def _accelerations(
@@ -334,38 +402,98 @@ def _accelerations(
 
 
 @jit
-def plant_advance(
-    plant: Any,
+def clip(value: float, low: float, high: float) -> float:
+    """``value`` clamped to [low, high]; NaN stays NaN (a broken command must still show)."""
+    if value > high:
+        return high
+    if value < low:
+        return low
+    return value
+
+
+@jit
+def motor_torque(
+    command: float, motor_speed: float, torque_limit: float, no_load_speed: float
+) -> float:
+    """Torque [N m] of one wheel motor asked for ``command`` [N m] at ``motor_speed`` [rad/s]
+    (the wheel relative to the body, forward > 0): a linear torque-speed curve.
+
+    In the direction the wheel turns the motor gives at most
+    ``torque_limit (1 - |speed| / no_load_speed)``, none from the no-load speed on; against
+    it (braking) the whole ``torque_limit``. ``no_load_speed`` 0: no curve.
+    """
+    if no_load_speed <= 0.0:
+        return command
+    fraction = motor_speed / no_load_speed
+    upper = torque_limit * min(1.0, max(0.0, 1.0 - fraction))
+    lower = -torque_limit * min(1.0, max(0.0, 1.0 + fraction))
+    return clip(command, lower, upper)
+
+
+@jit
+def _stage_torques(
+    actuator: Any, left: float, right: float, v: float, w: float, r: float
+) -> tuple[float, float]:
+    """(C_psi, C_delta) the motors give at one RK4 stage for motor torques (left, right):
+    the torque-speed curve at the stage's wheel speeds (x'/R -+ delta' D/(2R) - psi')."""
+    no_load = actuator["no_load_speed"]
+    if no_load > 0.0:
+        limit, radius = actuator["torque_limit"], actuator["wheel_radius"]
+        spin = r * actuator["half_track"]
+        left = motor_torque(left, (v - spin) / radius - w, limit, no_load)
+        right = motor_torque(right, (v + spin) / radius - w, limit, no_load)
+    return 0.5 * (left + right), 0.5 * (right - left)
+
+
+@jit
+def model_advance(
+    mc: Any,
+    actuator: Any,
     state: np.ndarray,
+    lag: np.ndarray,
     t0: float,
     duration: float,
     c_left: float,
     c_right: float,
+    step: float,
+    slope_initial: float,
     slope_changes: Any,
     disturbance: Any,
 ) -> None:
-    """Integrate eq. (1) in place over ``duration`` [s] from ``t0`` with (C_L, C_R) held.
+    """Integrate eq. (1) in place over ``duration`` [s] from ``t0`` with the wheel torques
+    (C_L, C_R) [N m] commanded (held) and the motors of ``actuator`` (devices.ACTUATOR).
 
-    RK4 with ``ceil(duration / plant["step"])`` equal steps, written out on the six scalars
-    (x1' = x2 makes half of each stage trivial). The wheel torques enter through (C_psi,
-    C_delta) once per interval: an actuator model (a torque lag or a torque-speed curve,
-    see :mod:`twsbr_core.loop`) would evaluate them per step here instead.
+    RK4 with ``ceil(duration / step)`` equal steps, written out on the six scalars
+    (x1' = x2 makes half of each stage trivial). Without motor dynamics (no time constant, no
+    torque-speed curve) the torques enter through (C_psi, C_delta) once per interval. With a
+    time constant T the motor torques ``lag`` (2,) follow tau' = (C - tau) / T, solved exactly
+    (tau = C + (tau_0 - C) exp(-t / T)) at each stage's time, so any T is stable; the
+    torque-speed curve then limits each stage's torque at its wheel speeds. ``lag`` ends as
+    the motor torques at the end (without a time constant: the commanded ones).
     """
-    plant = fields(plant)
     if duration <= 0:
         return
-    mc = plant["model"]
+    tau = actuator["time_constant"]
+    dynamic = tau > 0.0 or actuator["no_load_speed"] > 0.0
     c_psi = 0.5 * (c_left + c_right)  # merge_torques
     c_delta = 0.5 * (c_right - c_left)
-    steps = max(1, math.ceil(duration / plant["step"] - 1e-9))
+    cp1 = cp2 = cp3 = cp4 = c_psi  # per stage: the same unless the motors have dynamics
+    cd1 = cd2 = cd3 = cd4 = c_delta
+    steps = max(1, math.ceil(duration / step - 1e-9))
     h = duration / steps
-    slope_initial = plant["slope_initial"]
     constant = slope_is_constant(slope_changes, t0, t0 + duration)
     a_end = slope_at(slope_initial, slope_changes, t0)
     d_end0, d_end1, d_end2 = disturbance_at(disturbance, t0)
     x, p, q, v, w, r = state[0], state[1], state[2], state[3], state[4], state[5]
     hh = 0.5 * h
     h6 = h / 6.0
+    # Motor torques at the start, the middle and the end of a step.
+    left0 = left1 = left2 = c_left
+    right0 = right1 = right2 = c_right
+    decay_half = math.exp(-hh / tau) if tau > 0.0 else 0.0
+    decay = decay_half * decay_half
+    if tau > 0.0:
+        left0, right0 = lag[0], lag[1]
     for i in range(steps):
         t = t0 + i * h
         a0 = a_end
@@ -379,14 +507,27 @@ def plant_advance(
             a_end = slope_at(slope_initial, slope_changes, t_end)
         dm0, dm1, dm2 = disturbance_at(disturbance, t_mid)
         d_end0, d_end1, d_end2 = disturbance_at(disturbance, t_end)
-        ax1, ap1, aq1 = _accelerations(mc, p, w, a0, c_psi, c_delta, d00, d01, d02)
+        if tau > 0.0:
+            left1 = c_left + (left0 - c_left) * decay_half
+            right1 = c_right + (right0 - c_right) * decay_half
+            left2 = c_left + (left0 - c_left) * decay
+            right2 = c_right + (right0 - c_right) * decay
+        if dynamic:
+            cp1, cd1 = _stage_torques(actuator, left0, right0, v, w, r)
+        ax1, ap1, aq1 = _accelerations(mc, p, w, a0, cp1, cd1, d00, d01, d02)
         v2, w2, r2 = v + hh * ax1, w + hh * ap1, r + hh * aq1
-        ax2, ap2, aq2 = _accelerations(mc, p + hh * w, w2, a_mid, c_psi, c_delta, dm0, dm1, dm2)
+        if dynamic:
+            cp2, cd2 = _stage_torques(actuator, left1, right1, v2, w2, r2)
+        ax2, ap2, aq2 = _accelerations(mc, p + hh * w, w2, a_mid, cp2, cd2, dm0, dm1, dm2)
         v3, w3, r3 = v + hh * ax2, w + hh * ap2, r + hh * aq2
-        ax3, ap3, aq3 = _accelerations(mc, p + hh * w2, w3, a_mid, c_psi, c_delta, dm0, dm1, dm2)
+        if dynamic:
+            cp3, cd3 = _stage_torques(actuator, left1, right1, v3, w3, r3)
+        ax3, ap3, aq3 = _accelerations(mc, p + hh * w2, w3, a_mid, cp3, cd3, dm0, dm1, dm2)
         v4, w4, r4 = v + h * ax3, w + h * ap3, r + h * aq3
+        if dynamic:
+            cp4, cd4 = _stage_torques(actuator, left2, right2, v4, w4, r4)
         ax4, ap4, aq4 = _accelerations(
-            mc, p + h * w3, w4, a_end, c_psi, c_delta, d_end0, d_end1, d_end2
+            mc, p + h * w3, w4, a_end, cp4, cd4, d_end0, d_end1, d_end2
         )
         x += h6 * (v + 2.0 * (v2 + v3) + v4)
         p += h6 * (w + 2.0 * (w2 + w3) + w4)
@@ -394,12 +535,128 @@ def plant_advance(
         v += h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4)
         w += h6 * (ap1 + 2.0 * (ap2 + ap3) + ap4)
         r += h6 * (aq1 + 2.0 * (aq2 + aq3) + aq4)
+        left0, right0 = left2, right2
     state[0] = x
     state[1] = p
     state[2] = q
     state[3] = v
     state[4] = w
     state[5] = r
+    lag[0] = left0
+    lag[1] = right0
+
+
+@jit
+def plant_advance(
+    plant: Any,
+    state: np.ndarray,
+    lag: np.ndarray,
+    t0: float,
+    duration: float,
+    c_left: float,
+    c_right: float,
+    slope_changes: Any,
+    disturbance: Any,
+) -> None:
+    """The true robot over ``duration`` [s] from ``t0`` with (C_L, C_R) [N m] commanded:
+    each wheel clamped to the motors' ``torque_limit``, then :func:`model_advance` on the
+    plant's model, step and slope (``lag``: the motor torques, see there)."""
+    plant = fields(plant)
+    actuator = plant["actuator"]
+    limit = actuator["torque_limit"]
+    model_advance(
+        plant["model"], actuator, state, lag, t0, duration, clip(c_left, -limit, limit),
+        clip(c_right, -limit, limit), plant["step"], plant["slope_initial"], slope_changes,
+        disturbance,
+    )  # fmt: skip
+
+
+@jit
+def actuated_advance(
+    plant: Any,
+    queue: Any,
+    state: np.ndarray,
+    lag: np.ndarray,
+    stamp_ns: int,
+    t0: float,
+    duration: float,
+    c_left: float,
+    c_right: float,
+    slope_changes: Any,
+    disturbance: Any,
+) -> None:
+    """Phase 6: the true robot over [t0, t0 + duration] [s] after the command (C_L, C_R)
+    [N m] computed at ``t0`` (``stamp_ns``), through its actuator (devices.ACTUATOR).
+
+    Without an actuator delay that command acts at once (:func:`plant_advance`). With a delay
+    d it joins ``queue`` (commands.COMMAND_QUEUE, the plant's own) and the interval is
+    integrated piecewise, split where the acting command changes (:func:`command_pieces`):
+    command j acts on [t_j + d, t_{j+1} + d), zero torque before the first acts; each piece
+    is integrated on the plant's fine step, so any d works, not only multiples of the period.
+    """
+    plant = fields(plant)
+    delay_ns = plant["actuator"]["delay_ns"]
+    if delay_ns == 0:
+        plant_advance(plant, state, lag, t0, duration, c_left, c_right, slope_changes,
+                      disturbance)
+        return
+    queue = fields(queue)
+    queue_push(queue, stamp_ns, 0.5 * (c_left + c_right), 0.5 * (c_right - c_left), c_left,
+               c_right)
+    pieces = np.empty((queue["stamp_ns"].shape[0] + 1, 3))
+    for i in range(command_pieces(queue, delay_ns, t0, duration, pieces)):
+        slot = int(pieces[i, 2])
+        left = queue["c_left"][slot] if slot >= 0 else 0.0
+        right = queue["c_right"][slot] if slot >= 0 else 0.0
+        plant_advance(plant, state, lag, pieces[i, 0], pieces[i, 1], left, right,
+                      slope_changes, disturbance)
+
+
+# --------------------------------------------------------------------------------------------
+# Sensors of the true robot (phase 1). ``plant``: plant.PLANT; its ``sensors``: devices.SENSORS.
+@jit
+def measure(
+    plant: Any, state: np.ndarray, noise: np.ndarray, period: float
+) -> tuple[float, float, float]:
+    """Phase 1: the measurement y = (x [m], psi [rad], delta [rad]) of the true ``state``.
+
+    ``noise``: this sample's draws, (x, psi, delta) of the scenario's white noise [SI] and two
+    standard normal draws (IMU pitch noise, sample-time jitter) that the sensors scale.
+    Sample-time jitter: the positions are those at t_k + j, j ~ N(0, std^2) clipped to half
+    a period, to first order in j (the state's rates), still stamped t_k. Without sensor
+    models y is the positions plus the noise. With them, as a real robot's ros2_control
+    adapter builds y (:mod:`twsbr_ros2_control.kinematics`): the IMU pitch is psi + bias +
+    noise; each wheel encoder reads the wheel angle relative to the body, phi -+ delta D /
+    (2 R) - psi with phi = x / R (the true geometry), rounded to its resolution; the rolling
+    angles are encoder + IMU pitch, x = R mean(phi), delta = R (phi_R - phi_L) / D with the
+    nominal geometry the adapter is configured with; the scenario's noise on top.
+    """
+    plant = fields(plant)
+    sensors = plant["sensors"]
+    x, psi, delta = state[0], state[1], state[2]
+    jitter_std = sensors["sample_jitter_std"]
+    if jitter_std > 0.0:
+        half = 0.5 * period
+        jitter = clip(jitter_std * noise[4], -half, half)
+        x, psi, delta = x + jitter * state[3], psi + jitter * state[4], delta + jitter * state[5]
+    if not sensors["enabled"]:
+        return x + noise[0], psi + noise[1], delta + noise[2]
+    pitch = psi + sensors["pitch_bias"] + sensors["pitch_noise_std"] * noise[3]
+    actuator = plant["actuator"]
+    rolling = x / actuator["wheel_radius"]
+    spin = delta * actuator["half_track"] / actuator["wheel_radius"]
+    encoder_left, encoder_right = rolling - spin - psi, rolling + spin - psi
+    resolution = sensors["encoder_step"]
+    if resolution > 0.0:
+        encoder_left = resolution * math.floor(encoder_left / resolution + 0.5)
+        encoder_right = resolution * math.floor(encoder_right / resolution + 0.5)
+    left, right = encoder_left + pitch, encoder_right + pitch
+    radius = sensors["wheel_radius"]
+    return (
+        0.5 * radius * (left + right) + noise[0],
+        pitch + noise[1],
+        radius * (right - left) / sensors["track"] + noise[2],
+    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -4,13 +4,13 @@ Control sample k at t_k = k T (T the control period in integer nanoseconds,
 :mod:`~twsbr_core.timebase`) runs these phases in this order; the ROS graph does the same, a
 node per phase (sim, observer, reference, controller)::
 
-    1. measure    y_k    = plant.measure(T)                       noisy positions
+    1. measure    y_k    = plant.measure(T)                       positions, through the sensors
     2. estimate   est_k  = observer.update(t_k, y_k, u_{k-1})     (7) over [t_{k-1}, t_k]
     3. reference  ref_k  = reference.sample(t_k, est_k.alpha)     x_r, psi_ref(alpha-hat), delta_r
     4. control    u*_k   = controller.request(est_k, ref_k)       the law's torques, unlimited
     5. limit      u_k    = limited_command(u*_k, torque_limit)    per wheel, merged back
        record the sample (:data:`COLUMNS`); stop if :func:`fallen` (psi_k)
-    6. apply      plant.advance(T, C_L, C_R)                      RK4 at the plant step, u_k held
+    6. apply      plant.advance(T, C_L, C_R)                      RK4, through the motors
 
 The sample count is :func:`~twsbr_core.timebase.sample_count` (t_0 = 0 to the duration); u_{-1}
 is zero and the observer's first sample only sets its time origin
@@ -27,23 +27,22 @@ Two codings of that one sequence, with one kernel per phase shared by both:
   for one. A test checks the two codings against each other bit for bit
   (test/twsbr_offline/test_batch.py, test/twsbr_core/test_loop.py).
 
-Seams for actuator and sensor models (issue 11; none is implemented yet)
-------------------------------------------------------------------------
-* **Sensors** belong to phase 1. Encoder quantization (x and delta from quantized wheel
-  angles, :mod:`twsbr_ros2_control.kinematics`) and an IMU pitch (bias, noise, filter lag on
-  psi) map the true state to y: :meth:`ClosedLoop.measure` (a plant wrapper's ``measure``,
-  as MuJoCo's offline plant does with its odometry) and the one ``y = ...`` line of phase 1 in
-  :func:`compiled_step`, with the sensor's parameters as a new record field of :data:`ROBOT`
-  and its state (last angles, filter) beside ``plant_state``.
-* **Actuators** belong to phase 6, which integrates the plant over [t_k, t_{k+1}] and may
-  split that interval. A command delay d applies u_{k-1} until t_k + d and u_k after it:
-  :meth:`ClosedLoop.apply` and phase 6 of :func:`compiled_step` then advance twice (held
-  commands per piece; on the plant's fine step when d is a multiple of it). A first-order
-  torque lag or a torque-speed curve changes the torque within a fine step:
-  :func:`~twsbr_core.kernels.plant_advance` (which evaluates (C_psi, C_delta) once per
-  interval, in one place) would carry the applied torques as extra RK4 states (the lag) or
-  clamp them per stage by the wheel speed x'/R - psi' (the curve), with their parameters in
-  :data:`~twsbr_core.plant.PLANT`. The controller's own wheel limit stays phase 5.
+Actuator and sensor models (issue 11; :mod:`twsbr_core.devices`, all off by default)
+--------------------------------------------------------------------------------------
+Both live in the plant (:class:`~twsbr_core.plant.PlantSimulator` and its :data:`PLANT`
+record), so the classes, the compiled loop and the simulator node run the same kernels:
+
+* **Sensors**, phase 1: :func:`~twsbr_core.kernels.measure` maps the true state to y
+  (encoders and an IMU pitch combined as the ros2_control adapter does, sample-time jitter),
+  from one row of noise draws per sample (the scenario's white noise, then the sensors'
+  standard normal draws: :meth:`~twsbr_core.plant.PlantSimulator.noise_block`).
+* **Actuators**, phase 6: :func:`~twsbr_core.kernels.actuated_advance` integrates
+  [t_k, t_{k+1}] through the motors: with a delay d the command joins the plant's command
+  queue (:mod:`twsbr_core.commands`) and the interval is split where the acting command
+  changes; each piece runs :func:`~twsbr_core.kernels.plant_advance` (clamp to the motors'
+  limit, then RK4 with the torque lag and the torque-speed curve evaluated per stage). The
+  controller's own wheel limit stays phase 5. A plant other than the simulator (MuJoCo's,
+  the benchmark's) brings its own ``measure`` and ``advance``.
 """
 
 from __future__ import annotations
@@ -57,6 +56,7 @@ import numpy as np
 
 from . import kernels
 from .baseline import LINEAR_OBSERVER, LQR, LinearObserver, LqrController
+from .commands import COMMAND_QUEUE
 from .control import SLIDING_MODE, Command, ControlLaw, SlidingModeController, limited_command
 from .kernels import FALL_PITCH as FALL_PITCH  # the fall rule, re-exported with the loop
 from .kernels import fallen as fallen
@@ -84,8 +84,9 @@ COLUMNS = (
 # --------------------------------------------------------------------------------------------
 # The loop's parts, from a scenario.
 def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator) -> PlantSimulator:
-    """The true robot of ``scenario`` (true parameters, slope, disturbance, noise); ``kind``:
-    a subclass that integrates or measures otherwise (the benchmark's, a test's)."""
+    """The true robot of ``scenario`` (true parameters, slope, disturbance, noise, motors,
+    sensors; the odometry of the nominal robot); ``kind``: a subclass that integrates or
+    measures otherwise (the benchmark's, a test's)."""
     return kind(
         make_model(scenario.plant_model, scenario.true_robot),
         scenario.initial_state,
@@ -93,6 +94,9 @@ def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator)
         disturbance=Disturbance(scenario.disturbance),
         noise=MeasurementNoise(scenario.noise_power, scenario.noise_seed),
         step=scenario.plant_step,
+        actuator=scenario.actuator,
+        sensors=scenario.sensors,
+        odometry=(scenario.robot.R, scenario.robot.D),
     )
 
 
@@ -340,6 +344,8 @@ class ClosedLoop:
             held_psi=0.0,
             held_delta=0.0,
             plant_state=plant.state,
+            motor_torques=plant.motor_torques,
+            plant_commands=plant.commands,
             adaptive_state=adaptive.initial_state() if adaptive else 0.0,
             linear_state=linear.initial_state() if linear else 0.0,
         )
@@ -349,7 +355,7 @@ class ClosedLoop:
             self.reference.x_profile.moves_array(),
             self.reference.delta_profile.moves_array(),
         )
-        return CompiledRobot(record, tables, plant.noise.block(self.n_samples, self.period))
+        return CompiledRobot(record, tables, plant.noise_block(self.n_samples, self.period))
 
 
 # --------------------------------------------------------------------------------------------
@@ -373,6 +379,8 @@ ROBOT = kernels.struct(
     ("held_psi", np.float64),  # u_{k-1} = (C_psi, C_delta) [N m]
     ("held_delta", np.float64),
     ("plant_state", np.float64, (6,)),  # true state, state order (SI)
+    ("motor_torques", np.float64, (2,)),  # (C_L, C_R) of the motors [N m] (their lag)
+    ("plant_commands", COMMAND_QUEUE),  # the commands issued (the actuator delay's queue)
     ("adaptive_state", np.float64, (kernels.ADAPTIVE_STATE_SIZE,)),  # z of observer (7)
     ("linear_state", np.float64, (6,)),  # x-hat of the linear observer
 )
@@ -394,7 +402,7 @@ class CompiledRobot:
 
     record: np.ndarray  # ROBOT: the parts' records and the loop's state
     tables: RobotTables
-    noise: np.ndarray  # (n_samples, 3): the measurement noise draws, sample by sample
+    noise: np.ndarray  # (n_samples, devices.NOISE_COLUMNS): the noise draws, sample by sample
 
 
 def _gains_or_zero(part: Any, dtype: np.dtype) -> Any:
@@ -405,13 +413,14 @@ def _gains_or_zero(part: Any, dtype: np.dtype) -> Any:
 def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.ndarray) -> None:
     """Sample ``robot.k`` of one robot (phases 1-6), its ``row`` of the time series filled.
 
-    ``noise``: this sample's measurement noise draw (x, psi, delta).
+    ``noise``: this sample's noise draws (:func:`~twsbr_core.kernels.measure`).
     """
     k = robot["k"]
-    t = (k * robot["step_ns"]) / NS_PER_S
+    t_ns = k * robot["step_ns"]
+    t = t_ns / NS_PER_S
     state = robot["plant_state"]
     # 1. measure
-    y = (state[0] + noise[0], state[1] + noise[1], state[2] + noise[2])
+    y = kernels.measure(robot["plant"], state, noise, robot["step_ns"] / NS_PER_S)
     # 2. estimate, over [t_{k-1}, t_k] with u_{k-1} held
     u = (robot["held_psi"], robot["held_delta"])
     if robot["baseline"]:
@@ -459,9 +468,10 @@ def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.nd
     if k + 1 < robot["n_samples"]:
         duration = ((k + 1) * robot["step_ns"]) / NS_PER_S - t
         slope_changes, disturbance = tables.slope_changes, tables.disturbance
-        kernels.plant_advance(
-            robot["plant"], state, t, duration, c_left, c_right, slope_changes, disturbance
-        )
+        kernels.actuated_advance(
+            robot["plant"], robot["plant_commands"], state, robot["motor_torques"], t_ns, t,
+            duration, c_left, c_right, slope_changes, disturbance,
+        )  # fmt: skip
 
 
 @kernels.jit
@@ -470,7 +480,8 @@ def run_compiled(
 ) -> None:
     """Samples ``robot.k`` up to ``k_stop`` (exclusive), the robot's last one or its fall.
 
-    ``noise`` (n_samples, 3) and ``rows`` (n_samples, len(COLUMNS)) by sample index.
+    ``noise`` (n_samples, devices.NOISE_COLUMNS) and ``rows`` (n_samples, len(COLUMNS)) by
+    sample index.
     """
     robot = kernels.fields(robot)
     stop = min(k_stop, robot["n_samples"])

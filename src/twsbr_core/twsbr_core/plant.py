@@ -1,4 +1,5 @@
-"""The simulated robot: eq. (1) integrated at a fine fixed step, with slope, disturbance, noise.
+"""The simulated robot: eq. (1) integrated at a fine fixed step, with slope, disturbance, noise,
+and its motors and sensors (:mod:`twsbr_core.devices`).
 
 Used by the offline simulator and by the ROS simulator node alike, so both produce the same
 numbers for the same scenario.
@@ -13,7 +14,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernels
+from .commands import command_queue
+from .devices import (
+    ACTUATOR,
+    SENSORS,
+    ActuatorConfig,
+    SensorConfig,
+    SensorNoise,
+    actuator_record,
+    sensor_record,
+)
 from .models import MODEL_CONSTANTS, PlantModel
+from .timebase import ns_from_time
 
 #: One slope change as a row of the kernels' slope tables (:meth:`SlopeProfile.changes_array`).
 SLOPE_CHANGE = kernels.struct(("time", np.float64), ("value", np.float64), ("duration", np.float64))
@@ -26,10 +38,15 @@ SINUSOID = kernels.struct(
     ("phase", np.float64),
 )
 
-#: What ``kernels.plant_advance`` reads besides the tables (:attr:`PlantSimulator.params`): the
-#: true model, the longest RK4 step [s], alpha(0) [rad].
+#: What ``kernels.actuated_advance`` and ``kernels.measure`` read besides the tables
+#: (:attr:`PlantSimulator.params`): the true model, the longest RK4 step [s], alpha(0) [rad],
+#: the motors and the sensors.
 PLANT = kernels.struct(
-    ("model", MODEL_CONSTANTS), ("step", np.float64), ("slope_initial", np.float64)
+    ("model", MODEL_CONSTANTS),
+    ("step", np.float64),
+    ("slope_initial", np.float64),
+    ("actuator", ACTUATOR),
+    ("sensors", SENSORS),
 )
 
 
@@ -154,15 +171,19 @@ class MeasurementNoise:
 
 
 class PlantSimulator:
-    """The true robot: state, RK4 integration of eq. (1) under held wheel torques.
+    """The true robot: state, RK4 integration of eq. (1) through its motors, its sensors.
 
     Args:
         model: the true plant model (physical or paper), with the true parameters.
         initial_state: [x, psi, delta, x', psi', delta'] at t = 0 (SI).
         slope: alpha(t).
         disturbance: d(t).
-        noise: measurement noise.
+        noise: measurement noise (its seed also seeds the sensors' draws).
         step: longest integration step [s]; each ``advance`` splits its interval evenly.
+        actuator: the motors (default: none, commands act at once, unclamped).
+        sensors: the sensors (default: exact positions plus ``noise``).
+        odometry: (wheel radius, track) [m] the sensors' odometry assumes (default: the true
+            robot's; a scenario passes its nominal robot's).
     """
 
     def __init__(
@@ -173,6 +194,9 @@ class PlantSimulator:
         disturbance: Disturbance | None = None,
         noise: MeasurementNoise | None = None,
         step: float = 5e-4,
+        actuator: ActuatorConfig | None = None,
+        sensors: SensorConfig | None = None,
+        odometry: tuple[float, float] | None = None,
     ) -> None:
         if len(initial_state) != 6 or not all(math.isfinite(v) for v in initial_state):
             raise ValueError("plant initial state must be 6 finite numbers")
@@ -183,20 +207,47 @@ class PlantSimulator:
         self.disturbance = disturbance or Disturbance()
         self.noise = noise or MeasurementNoise()
         self.step = step
+        self.actuator = actuator or ActuatorConfig()
+        self.sensors = sensors or SensorConfig()
+        self.sensor_noise = SensorNoise(self.sensors, self.noise.seed)
         self.time = 0.0
         self._state = np.array(initial_state, dtype=float)
         self._slope_changes = slope.changes_array()
         self._disturbance_terms = self.disturbance.as_array()
+        robot = model.params
+        radius, track = odometry or (robot.R, robot.D)
         self._params = kernels.record(
-            PLANT, frozen=True, model=model.constants, step=step, slope_initial=slope.initial
+            PLANT,
+            frozen=True,
+            model=model.constants,
+            step=step,
+            slope_initial=slope.initial,
+            actuator=actuator_record(self.actuator, robot.R, robot.D),
+            sensors=sensor_record(self.sensors, radius, track),
         )
+        self._queue = command_queue()
+        self._lag = np.zeros(2)
         self.advance(0.0, 0.0, 0.0)  # load the kernels now, not at the first sample
         _ = self.alpha
+        self._queue = command_queue()  # the commands issued, for the actuator delay
+        self._lag = np.zeros(2)  # the motor torques (C_L, C_R) [N m]
 
     @property
     def params(self) -> np.ndarray:
-        """The record ``kernels.plant_advance`` takes with the slope and disturbance tables."""
+        """The record ``kernels.actuated_advance`` and ``kernels.measure`` take (:data:`PLANT`)."""
         return self._params
+
+    @property
+    def commands(self) -> np.ndarray:
+        """The commands issued so far that an actuator delay still needs (a
+        ``commands.COMMAND_QUEUE`` record, written by :meth:`advance`)."""
+        return self._queue
+
+    @property
+    def motor_torques(self) -> tuple[float, float]:
+        """(C_L, C_R) [N m] the motors gave at the end of the last :meth:`advance` before the
+        torque-speed curve (with a time constant: the lagged torques)."""
+        return float(self._lag[0]), float(self._lag[1])
 
     @property
     def state(self) -> list[float]:
@@ -212,21 +263,31 @@ class PlantSimulator:
         """True slope [rad] now."""
         return kernels.slope_at(float(self.slope.initial), self._slope_changes, float(self.time))
 
+    def noise_block(self, count: int, period: float) -> np.ndarray:
+        """The next ``count`` samples' noise draws, shape (count, ``devices.NOISE_COLUMNS``):
+        what ``count`` calls of :meth:`measure` would draw (the compiled loop takes them)."""
+        return np.hstack([self.noise.block(count, period), self.sensor_noise.block(count)])
+
     def measure(self, period: float) -> tuple[float, float, float]:
-        """Noisy positions y = [x, psi, delta] (m, rad, rad) now; ``period`` is the sample time."""
-        n = self.noise.sample(period)
-        s = self._state
-        return float(s[0]) + n[0], float(s[1]) + n[1], float(s[2]) + n[2]
+        """y = [x, psi, delta] (m, rad, rad) now through the sensors, with noise; ``period``
+        is the sample time (:func:`twsbr_core.kernels.measure`)."""
+        draws = self.noise_block(1, period)[0]
+        return kernels.measure(self._params, self._state, draws, float(period))
 
     def advance(self, duration: float, c_left: float, c_right: float) -> None:
-        """Integrate ``duration`` [s] with wheel torques (C_L, C_R) [N m] held (RK4).
+        """Integrate ``duration`` [s] after the wheel torques (C_L, C_R) [N m] were commanded
+        now, through the motors (RK4, :func:`twsbr_core.kernels.actuated_advance`).
 
-        The interval is split evenly into steps no longer than ``step``
-        (:func:`twsbr_core.kernels.plant_advance`).
+        Without an actuator model the torques are held over the interval; with a delay they
+        act ``actuator.delay`` after now (stamped now, to the nanosecond). The interval is
+        split evenly into steps no longer than ``step``.
         """
-        kernels.plant_advance(
+        kernels.actuated_advance(
             self._params,
+            self._queue,
             self._state,
+            self._lag,
+            ns_from_time(self.time),
             float(self.time),
             float(duration),
             float(c_left),
@@ -236,3 +297,4 @@ class PlantSimulator:
         )
         if duration > 0:
             self.time = self.time + duration
+

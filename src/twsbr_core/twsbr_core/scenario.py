@@ -33,12 +33,15 @@ from typing import Any
 
 import yaml
 
+from .commands import QUEUE_CAPACITY, max_delay
 from .control import ControllerConfig
+from .devices import ActuatorConfig, SensorConfig
 from .observer import ObserverConfig
 from .params import TABLE_1, ConfigError, RobotParameters
 from .plant import Sinusoid, SlopeProfile
 from .prolongation import ProlongationBounds
 from .reference import Profile
+from .timebase import period_ns, time_from_ns
 from .tunables import MAX_SAMPLES, SCENARIO_ROWS, read_mapping, set_path, tunable
 
 
@@ -67,16 +70,35 @@ class Scenario:
     noise_seed: int = 0
     #: |alpha-hat| clamp of psi_ref [rad]; None: ``controller.bounds.alpha``.
     alpha_limit: float | None = None
+    #: The simulated robot's motors (``torque_limit`` None: ``controller.torque_limit``, resolved
+    #: when the scenario is built, as ``alpha_limit``) and sensors.
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
         if self.alpha_limit is None:
             object.__setattr__(self, "alpha_limit", self.controller.bounds.alpha)
+        if self.actuator.torque_limit is None:  # the motors: unset, the controller's limit
+            actuator = dataclasses.replace(self.actuator, torque_limit=self.controller.torque_limit)
+            object.__setattr__(self, "actuator", actuator)
         samples = self.duration * self.control_rate
         if samples > MAX_SAMPLES:
             raise ConfigError(
                 f"'duration' x 'rate' must be at most {MAX_SAMPLES} samples, got "
                 f"{self.duration:g} s x {self.control_rate:g} Hz = {samples:.4g}"
             )
+        longest = max_delay(time_from_ns(period_ns(self.control_rate)))
+        for name, delay in self.delays().items():
+            if delay > longest:
+                raise ConfigError(
+                    f"'{name}' must be at most {QUEUE_CAPACITY - 2} control periods "
+                    f"({longest:g} s at {self.control_rate:g} Hz), got {delay!r}"
+                )
+
+    def delays(self) -> dict[str, float]:
+        """The delays [s] a queue of commands must serve, by tunable name."""
+        return {"actuator.delay": self.actuator.delay}
+
 
     @property
     def true_robot(self) -> RobotParameters:
@@ -174,6 +196,8 @@ def scenario_from_values(values: Mapping[str, Any]) -> Scenario:
         controller=make(ControllerConfig, "controller", bounds=bounds),
         observer=make(ObserverConfig, "observer", bounds=bounds),
         x_reference=make(Profile, "x_reference"),
+        actuator=make(ActuatorConfig, "actuator"),
+        sensors=make(SensorConfig, "sensors"),
         delta_reference=make(Profile, "delta_reference"),
         slope=make(SlopeProfile, "slope"),
     )  # fmt: skip
@@ -186,13 +210,17 @@ def scenario_from_mapping(data: Any, *, where: str = "scenario") -> Scenario:
 
 def scenario_value(scenario: Scenario, name: str) -> Any:
     """The value of scenario tunable ``name`` in ``scenario`` (``rate`` -> its control rate)."""
-    owner, _, attr = SCENARIO_ROWS[name].field.rpartition(".")
+    row = SCENARIO_ROWS[name]
+    owner, _, attr = row.field.rpartition(".")
     if owner == "mismatch":
         return scenario.mismatch.get(attr, 1.0)
     parent: Any = scenario
     for part in {"bounds": "controller.bounds"}.get(owner, owner).split("."):
         parent = getattr(parent, part) if part else parent
-    return getattr(parent, attr)
+    value = getattr(parent, attr)
+    if value is None and row.unset_from:  # unset: the value of the other tunable
+        return scenario_value(scenario, row.unset_from)
+    return value
 
 
 def shipped_scenarios() -> list[str]:

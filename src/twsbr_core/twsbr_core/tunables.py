@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .control import LAWS, ControllerConfig
+from .devices import ActuatorConfig, SensorConfig
 from .models import MODELS
 from .observer import ObserverConfig
 from .params import ConfigError, RobotParameters
@@ -278,7 +279,8 @@ def _owners() -> dict[str, type]:
     return {
         "": Scenario, "controller": ControllerConfig, "observer": ObserverConfig,
         "bounds": ProlongationBounds, "robot": RobotParameters, "x_reference": Profile,
-        "delta_reference": Profile, "slope": SlopeProfile,
+        "delta_reference": Profile, "slope": SlopeProfile, "actuator": ActuatorConfig,
+        "sensors": SensorConfig,
     }  # fmt: skip
 
 
@@ -426,6 +428,31 @@ _ROWS: list[Tunable] = [
     Tunable("plant.step", FLOAT, _S, "RK4 step of the simulated robot (MuJoCo: its "
             "timestep).", closed(1e-6, 0.01), field="plant_step"),
     *_robot_rows(),
+    # --- scenario: the simulated robot's motors and sensors (devices.py; all off by default)
+    Tunable("actuator.delay", FLOAT, _S, "A command computed at t_k acts on the wheels from "
+            "t_k + delay (any value, at most 62 control periods; zero torque before t_0 + "
+            "delay).", closed(0.0, 0.25), field="actuator.delay"),
+    Tunable("actuator.torque_limit", FLOAT, "N m", "Per-wheel torque limit of the motors: a "
+            "command over it is clamped (and counted).", positive(1e4), default=UNSET,
+            unset_from="control.torque_limit", field="actuator.torque_limit"),
+    Tunable("actuator.time_constant", FLOAT, _S, "First-order lag of each wheel's torque "
+            "(0: none).", closed(0.0, 1.0), field="actuator.time_constant"),
+    Tunable("actuator.no_load_speed", FLOAT, "rad/s", "Linear torque-speed curve: the torque "
+            "in the direction the wheel turns (relative to the body) falls from "
+            "actuator.torque_limit at rest to 0 at this speed (0: no curve).",
+            closed(0.0, 1e4), field="actuator.no_load_speed"),
+    Tunable("sensors.encoder_resolution", INT, "counts/rev", "Wheel encoders: the wheel angle "
+            "relative to the body is read to this resolution; x and delta come from encoder "
+            "angle + IMU pitch as the ros2_control adapter builds them (0: exact).",
+            closed(0, 2**31 - 1), field="sensors.encoder_resolution"),
+    Tunable("sensors.pitch_noise_std", FLOAT, "rad", "IMU pitch: white noise per sample (it "
+            "enters x through the rolling angle, R times).", closed(0.0, 1.0),
+            field="sensors.pitch_noise_std"),
+    Tunable("sensors.pitch_bias", FLOAT, "rad", "IMU pitch: constant error.",
+            closed(-0.5, 0.5), field="sensors.pitch_bias"),
+    Tunable("sensors.sample_jitter_std", FLOAT, _S, "Each measurement is taken at t_k + j, "
+            "j ~ N(0, std^2) clipped to half a period, and still stamped t_k (0: on time).",
+            closed(0.0, 0.1), field="sensors.sample_jitter_std"),
     # --- scenario: control ---------------------------------------------------------------
     Tunable("control.model", STR, "", "Internal model of observer, reference and controller.",
             choices=tuple(sorted(MODELS)), field="control_model"),
@@ -527,9 +554,6 @@ _ROWS: list[Tunable] = [
     Tunable("hold_timeout", FLOAT, _S, "Real time: zero torque when no valid "
             "wheel_effort_commands came for this long (wall clock; 0: hold the last command "
             "forever).", _ANY_TIMEOUT, default=0.2),
-    Tunable("actuator.torque_limit", FLOAT, "N m", "Per-wheel torque limit of the motors: a "
-            "command over it is clamped (and counted).", positive(1e4), default=UNSET,
-            unset_from="control.torque_limit"),
     Tunable("wheel_joints", STRS, "", "Wheel joint names, in the order of "
             "wheel_effort_commands data (one containing left, one right).", length=2,
             default=("left_wheel_joint", "right_wheel_joint")),

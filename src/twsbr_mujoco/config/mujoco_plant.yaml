@@ -12,7 +12,7 @@
       # step: 0.0005                         # [s] [1e-06, 0.01]; unset: the scenario's value
     # initial_state: [0.0, 0.5, 0.0, 0.0, 0.0, 0.0] # [m, rad, rad, m/s, rad/s, rad/s] [-1000, 1000], 6 values; unset: the scenario's value
     # actuator:
-      # torque_limit: 100.0                  # [N m] (0, 10000]; unset: the value of control.torque_limit
+      # torque_limit: 100.0                  # [N m] (0, 10000]; unset: the scenario's value
     exit_at_end: true
     command_timeout: 1.0                     # [s] [0.01, 3600]
     wait_for_graph: true

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from twsbr_core import kernels as kn
+from twsbr_core.devices import NOISE_COLUMNS
 from twsbr_core.loop import (
     COLUMNS,
     ClosedLoop,
@@ -123,7 +124,7 @@ class _Batch:
                 for name in RobotTables._fields
             )
         )
-        self.noise = np.zeros((n, k_max, 3))
+        self.noise = np.zeros((n, k_max, NOISE_COLUMNS))
         for i, robot in enumerate(robots):
             self.noise[i, : len(robot.noise)] = robot.noise
         self.rows = np.full((n, k_max, N_COLUMNS), np.nan)

@@ -15,7 +15,10 @@
       # power: 0.0                           # [SI^2 s] [0, 1]; unset: the scenario's value
       # seed: 1                              # [0, 4294967295]; unset: the scenario's value
     # actuator:
-      # torque_limit: 100.0                  # [N m] (0, 10000]; unset: the value of control.torque_limit
+      # torque_limit: 100.0                  # [N m] (0, 10000]; unset: the scenario's value
+      # delay: 0.0                           # [s] [0, 0.25]; unset: the scenario's value
+      # time_constant: 0.0                   # [s] [0, 1]; unset: the scenario's value
+      # no_load_speed: 0.0                   # [rad/s] [0, 10000]; unset: the scenario's value
     exit_at_end: true
     command_timeout: 1.0                     # [s] [0.01, 3600]
     hold_timeout: 0.2                        # [s] [0, 3600]
@@ -23,3 +26,8 @@
     wait_for_monitor: false
     wheel_joints: [left_wheel_joint, right_wheel_joint] # 2 values
     diagnostics_period: 1.0                  # [s] [0, 3600]
+    # sensors:
+      # encoder_resolution: 0                # [counts/rev] [0, 2147483647]; unset: the scenario's value
+      # pitch_noise_std: 0.0                 # [rad] [0, 1]; unset: the scenario's value
+      # pitch_bias: 0.0                      # [rad] [-0.5, 0.5]; unset: the scenario's value
+      # sample_jitter_std: 0.0               # [s] [0, 0.1]; unset: the scenario's value

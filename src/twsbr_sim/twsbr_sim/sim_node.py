@@ -64,6 +64,9 @@ PARAMETERS = (
     'scenario', 'mode', 'rate', 'duration', 'plant.model', 'plant.step', 'noise.power',
     'noise.seed', 'actuator.torque_limit', 'exit_at_end', 'command_timeout', 'hold_timeout',
     'wait_for_graph', 'wait_for_monitor', 'wheel_joints', 'diagnostics_period',
+    'actuator.delay', 'actuator.time_constant', 'actuator.no_load_speed',
+    'sensors.encoder_resolution', 'sensors.pitch_noise_std', 'sensors.pitch_bias',
+    'sensors.sample_jitter_std',
 )
 #: Seconds the graph must stay connected before step 0 is published (lets the matching of
 #: every publisher/subscriber pair finish, which the graph counts do not guarantee).

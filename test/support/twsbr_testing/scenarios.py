@@ -1,9 +1,11 @@
-"""Scenarios shared by tests: one that exercises every input of the loop."""
+"""Scenarios shared by tests: one that exercises every input of the loop, and the same through
+every motor and sensor model."""
 
 from __future__ import annotations
 
 import dataclasses
 
+from twsbr_core.devices import ActuatorConfig, SensorConfig
 from twsbr_core.plant import Sinusoid, SlopeChange, SlopeProfile
 from twsbr_core.reference import Profile, TrapezoidalMove
 from twsbr_core.scenario import Scenario, load_scenario
@@ -25,4 +27,21 @@ def scenario_with_everything(law: str, duration: float = 1.5) -> Scenario:
         ),
         x_reference=Profile(0.0, (TrapezoidalMove(0.2, 0.3, 0.5, 1.0),)),
         delta_reference=Profile(0.1, (TrapezoidalMove(0.5, 0.2, 0.4, 2.0),)),
+    )
+
+
+def scenario_with_devices(law: str, duration: float = 1.5) -> Scenario:
+    """:func:`scenario_with_everything` through every motor and sensor model: a delay that is
+    not a multiple of the period or of the plant step, a torque lag, a torque-speed curve, a
+    motor limit below the controller's, encoders, an IMU with bias and noise, jitter."""
+    base = scenario_with_everything(law, duration)
+    return dataclasses.replace(
+        base,
+        actuator=ActuatorConfig(
+            delay=0.0073, torque_limit=80.0, time_constant=0.004, no_load_speed=60.0
+        ),
+        sensors=SensorConfig(
+            encoder_resolution=4096, pitch_noise_std=1e-3, pitch_bias=0.002,
+            sample_jitter_std=2e-4,
+        ),
     )
