@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from twsbr_core import kernels
+from twsbr_core.commands import command_queue
 from twsbr_core.models import (
     MODEL_CONSTANTS,
     PaperModel,
@@ -63,6 +64,8 @@ def test_a_record_needs_every_field_and_no_other() -> None:
             y_x=0.0,
             y_psi=0.0,
             y_z=0.0,
+            delay_ns=0,
+            queue=command_queue(),
         )
 
 
@@ -132,6 +135,8 @@ def _sampling(max_substep: float = 1e-3, start_at_measurement: bool = False) -> 
         y_x=0.0,
         y_psi=0.0,
         y_delta=0.0,
+        delay_ns=0,
+        queue=command_queue(),
     )
 
 

@@ -89,7 +89,7 @@ def test_the_loop_stops_at_the_first_sample_past_the_fall_pitch():
     assert abs(psi[-1]) > FALL_PITCH and np.all(np.abs(psi[:-1]) <= FALL_PITCH)
 
 
-@pytest.mark.parametrize("law", ["coupled", "lqr"])
+@pytest.mark.parametrize("law", ["robust", "coupled", "lqr"])
 def test_the_compiled_step_is_the_class_step_bit_for_bit(law: str):
     """run_compiled on the classes' records, in segments, against ClosedLoop."""
     base = scenario_with_everything(law, duration=1.0)

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from twsbr_core.models import PhysicalModel
-from twsbr_core.observer import AdaptiveObserver, ObserverConfig, observer_matrices, solve_s_bar
+from twsbr_core.observer import (
+    PAPER_INITIAL_ESTIMATE,
+    AdaptiveObserver,
+    ObserverConfig,
+    observer_matrices,
+    solve_s_bar,
+)
 from twsbr_core.plant import PlantSimulator, SlopeProfile
 
 
@@ -96,8 +102,16 @@ def test_observer_config_validation_names_the_field():
         ObserverConfig(initial_estimate=(0.0, 0.0))
 
 
-def test_reset_restores_paper_initial_conditions():
+def test_the_default_start_is_at_rest_at_the_first_measurement():
     obs = AdaptiveObserver(PhysicalModel())
+    assert obs.estimate().state == (0.0,) * 6
+    obs.update(0.0, (0.2, 0.3, -0.1), (0, 0))
+    assert obs.estimate().state == (0.2, 0.3, -0.1, 0.0, 0.0, 0.0)
+
+
+def test_reset_restores_paper_initial_conditions():
+    config = ObserverConfig(initial_estimate=PAPER_INITIAL_ESTIMATE, start_at_measurement=False)
+    obs = AdaptiveObserver(PhysicalModel(), config)
     first = obs.estimate()
     obs.update(0.0, (0, 0.3, 0), (0, 0))
     obs.update(0.1, (0, 0.3, 0), (1.0, 0))

@@ -49,9 +49,9 @@ def test_bad_scenarios_name_the_field(data, field):
 
 
 def test_observer_start_at_measurement_is_read():
-    assert not scenario_from_mapping(_minimal()).observer.start_at_measurement
-    data = _minimal(observer={"start_at_measurement": True})
-    assert scenario_from_mapping(data).observer.start_at_measurement
+    assert scenario_from_mapping(_minimal()).observer.start_at_measurement  # the default
+    data = _minimal(observer={"start_at_measurement": False})
+    assert not scenario_from_mapping(data).observer.start_at_measurement
 
 
 def test_bad_scenario_file_errors_name_the_file(tmp_path):

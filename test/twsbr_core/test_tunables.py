@@ -81,7 +81,7 @@ def test_scenario_rows_feed_their_dataclass_field() -> None:
     base = load_scenario("paper_scenario_1")
     for name in SCENARIO_ROWS:
         value = scenario_value(base, name)  # the field exists and is reachable
-        assert value is not None, name
+        assert value is not None or SCENARIO_ROWS[name].unset, name  # None: its documented unset
 
 
 @pytest.mark.parametrize("name", [n for n, r in SCENARIO_ROWS.items()

@@ -16,7 +16,11 @@ from twsbr_core.loop import COLUMNS, ClosedLoop
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_offline.batch import simulate_batch
 from twsbr_offline.simulation import simulate
-from twsbr_testing.scenarios import scenario_with_devices, scenario_with_everything
+from twsbr_testing.scenarios import (
+    scenario_with_devices,
+    scenario_with_everything,
+    scenario_with_expected_delay,
+)
 
 
 def class_loop(scenario: Scenario) -> np.ndarray:
@@ -29,7 +33,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
 
 
-@pytest.mark.parametrize("law", ["coupled", "paper", "lqr"])
+@pytest.mark.parametrize("law", ["robust", "coupled", "paper", "lqr"])
 def test_compiled_loop_equals_the_classes_bit_for_bit(law: str) -> None:
     scenario = scenario_with_everything(law)
     expected = class_loop(scenario)
@@ -38,7 +42,7 @@ def test_compiled_loop_equals_the_classes_bit_for_bit(law: str) -> None:
     assert _same(result.data, expected), np.nanmax(np.abs(result.data - expected))
 
 
-@pytest.mark.parametrize("law", ["coupled", "paper", "lqr"])
+@pytest.mark.parametrize("law", ["robust", "coupled", "paper", "lqr"])
 def test_motor_and_sensor_models_run_the_same_in_every_coding(law: str) -> None:
     """Delay, lag, torque-speed curve, motor clamp, encoders, IMU and jitter: the classes, a
     single run and a batch give the same numbers bit for bit."""
@@ -46,6 +50,18 @@ def test_motor_and_sensor_models_run_the_same_in_every_coding(law: str) -> None:
     expected = class_loop(scenario)
     assert _same(simulate(scenario).data, expected), law
     batch = list(simulate_batch([scenario, scenario_with_everything(law)], chunk_size=2))
+    assert _same(batch[0].data, expected)
+    assert not _same(batch[1].data[: len(expected)], expected[: len(batch[1].data)])
+
+
+@pytest.mark.parametrize("law", ["robust", "lqr"])
+def test_an_expected_delay_runs_the_same_in_every_coding(law: str) -> None:
+    """Observer command queue, prediction over the commands in flight and the led reference:
+    the classes, a single run and a batch bit for bit; and they change the run."""
+    scenario = scenario_with_expected_delay(law)
+    expected = class_loop(scenario)
+    assert _same(simulate(scenario).data, expected), law
+    batch = list(simulate_batch([scenario, scenario_with_devices(law)], chunk_size=2))
     assert _same(batch[0].data, expected)
     assert not _same(batch[1].data[: len(expected)], expected[: len(batch[1].data)])
 

@@ -82,6 +82,7 @@ class LqrController(ControlLaw):
         self.config = config or ControllerConfig(law="lqr")
         self.gain = lqr_gain(model, weights)
         self._gains = kernels.record(LQR, frozen=True, gain=self.gain)
+        self._set_up_prediction(model)
         self._load_kernels()
 
     @property
@@ -113,8 +114,8 @@ def luenberger_gain(model: PlantModel, poles: Sequence[float]) -> np.ndarray:
 class LinearObserver(SampledObserver):
     """x-hat' = A x-hat + B u + L (y - C x-hat) on the upright model; alpha-hat = 0.
 
-    Discretized like the adaptive observer (RK4 substeps, y linear between samples), so the
-    two are compared on the same footing.
+    Discretized like the adaptive observer (RK4 substeps, y linear between samples, the same
+    command queue with ``expected_delay``), so the two are compared on the same footing.
     """
 
     def __init__(
@@ -122,9 +123,12 @@ class LinearObserver(SampledObserver):
         model: PlantModel,
         config: ObserverConfig | None = None,
         poles: Sequence[float] = (-8.0, -9.0, -10.0, -11.0, -12.0, -13.0),
+        *,
+        expected_delay: float = 0.0,
     ) -> None:
         self.model = model
         self.config = config or ObserverConfig()
+        self.expected_delay = expected_delay
         a, b = linearize_at_upright(model)
         l_gain = luenberger_gain(model, poles)
         _, _, c = observer_matrices(3)

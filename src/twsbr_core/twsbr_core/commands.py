@@ -62,3 +62,10 @@ def pieces_buffer() -> np.ndarray:
 def max_delay(period: float) -> float:
     """The longest delay [s] a queue serves at sample ``period`` [s]."""
     return (QUEUE_CAPACITY - 2) * period
+
+
+def newest_stamp(queue: np.ndarray) -> int:
+    """The stamp [ns] of the newest command of ``queue`` (-1 when it is empty)."""
+    q = queue[0]
+    pushed = int(q["pushed"])
+    return int(q["stamp_ns"][(pushed - 1) % QUEUE_CAPACITY]) if pushed else -1

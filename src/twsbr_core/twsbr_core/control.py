@@ -1,9 +1,19 @@
-"""Sliding-mode control laws: the paper's (19)-(21) with (45), and a coupled surface that balances.
+"""Sliding-mode control laws: the paper's (19)-(21) with (45), a coupled surface that balances,
+and the robust coupled law (the default) that balances within the torque a robot has.
 
-Both laws take the observer's estimate (xh, alpha-hat) and a :class:`ReferenceSample`, evaluate
+The laws take the observer's estimate (xh, alpha-hat) and a :class:`ReferenceSample`, evaluate
 F-tilde and G-tilde of the controller's internal model at (xh, alpha-hat) (the Lipschitz
 prolongation), use the boundary-layer reaching term k S / (|S| + eps) + beta S, and return the
 torques (C_psi, C_delta) split onto the wheels and limited per wheel.
+
+``robust``: the coupled law with (1) nested saturations of its surface's outer loop, a speed
+bound inside a lean bound that follows the torque left once the slope is held, their
+derivatives in the equivalent control, (2) a floor on the input gain of s', (3) balance-first
+torque allocation, and (4), with ``expected_delay``, the estimate predicted to the time the
+command acts over the commands still in flight (observer (7) then integrates the commands as
+they act: :mod:`twsbr_core.commands`). Inside the bounds it is the coupled law.
+(:func:`twsbr_core.kernels.robust_surface`, :func:`~twsbr_core.kernels.allocate_torques`,
+:func:`~twsbr_core.kernels.predict_state`.)
 """
 
 from __future__ import annotations
@@ -15,16 +25,26 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernels
+from .commands import command_queue, newest_stamp
+from .devices import ACTUATOR
 from .models import MODEL_CONSTANTS, PlantModel
+from .plant import SINUSOID, SLOPE_CHANGE
 from .prolongation import PROLONGATION_BOUNDS, ProlongationBounds
 from .reference import ReferenceSample
+from .timebase import ns_from_time
 
-LAWS = ("coupled", "paper", "lqr")
+LAWS = ("robust", "coupled", "paper", "lqr")
+ALLOCATIONS = ("balance_first", "per_wheel")
+#: Longest RK4 step [s] of the prediction over the expected delay.
+PREDICTION_STEP = 1e-3
 
 #: The gains of the sliding-mode laws the kernels read (:attr:`SlidingModeController.gains`):
 #: the internal model and prolongation, k, epsilon, beta [1/s] and lambda [1/s] of (19)-(21),
 #: the coupled surface s = c1 e_x + c2 e_x' + c3 e_psi + e_psi' (c1 [rad/(m s)], c2 [rad/m],
-#: c3 [1/s]), and ``paper``: law (21)+(45) instead of the coupled one.
+#: c3 [1/s]), ``paper``: law (21)+(45) instead of the coupled one, ``robust``: the robust
+#: coupled law and its settings (:func:`twsbr_core.kernels.robust_surface`: the torque limit
+#: [N m] it assumes, the lean bound's fraction and cap [rad], the speed bound [m/s], the knee
+#: of the saturations, the floor of the input gain, the lean one N m holds [rad / N m]).
 SLIDING_MODE = kernels.struct(
     ("model", MODEL_CONSTANTS),
     ("bounds", PROLONGATION_BOUNDS),
@@ -36,6 +56,25 @@ SLIDING_MODE = kernels.struct(
     ("c2", np.float64),
     ("c3", np.float64),
     ("paper", np.bool_),
+    ("robust", np.bool_),
+    ("torque_limit", np.float64),
+    ("lean_fraction", np.float64),
+    ("lean_max", np.float64),
+    ("speed_max", np.float64),
+    ("saturation_margin", np.float64),
+    ("gain_floor", np.float64),
+    ("lean_per_torque", np.float64),
+)
+
+#: What :func:`twsbr_core.kernels.predict_state` reads (:attr:`ControlLaw.prediction`): the
+#: internal model (motors without dynamics), the |alpha-hat| clamp [rad], the expected delay
+#: [ns] (0: no prediction) and the RK4 step [s].
+PREDICTION = kernels.struct(
+    ("model", MODEL_CONSTANTS),
+    ("actuator", ACTUATOR),
+    ("alpha_limit", np.float64),
+    ("delay_ns", np.int64),
+    ("step", np.float64),
 )
 
 #: What a law asks for before the wheel limit: (C_psi [N m], C_delta [N m], sliding values).
@@ -47,39 +86,83 @@ class ControllerConfig:
     """Design parameters of the laws (section 4 values as defaults).
 
     Attributes:
-        law: ``'coupled'`` (default, balances), ``'paper'`` (eq. (21) with (45)) or ``'lqr'``
-            (the baseline of :mod:`twsbr_core.baseline`: LQR + linear observer, no slope).
+        law: ``'robust'`` (default: the robust coupled law), ``'coupled'`` (balances with
+            torque to spare), ``'paper'`` (eq. (21) with (45)) or ``'lqr'`` (the baseline of
+            :mod:`twsbr_core.baseline`: LQR + linear observer, no slope).
         k: reaching gain k of (21) (paper: 16).
         epsilon: boundary-layer width eps of (21) (paper: 0.1).
         beta: linear reaching gain beta of (21) [1/s] (paper: 10).
-        lam: lambda of the sliding variable (19) [1/s] (paper: 10); the yaw channel of both laws.
+        lam: lambda of the sliding variable (19) [1/s] (paper: 10); the yaw channel of every
+            sliding-mode law.
         sliding_poles: poles [1/s] of the reduced (sliding) x/psi dynamics of the coupled surface.
-        torque_limit: |C_L|, |C_R| limit [N m], applied after the split.
+        torque_limit: |C_L|, |C_R| limit [N m], applied after the split (what the law assumes).
+        lean_fraction: robust: the lean bound is this fraction of the lean the spare torque
+            holds at rest (0: no lean bound).
+        lean_max: robust: cap of the lean bound [rad].
+        speed_max: robust: bound of the surface's speed demand [m/s] (0: none).
+        saturation_margin: robust: fraction of each bound over which its smooth saturation
+            bends (0 < margin < 1).
+        gain_floor: robust: |input gain of s'| is kept at least this fraction of |g21| (0: no
+            floor).
+        allocation: ``'balance_first'`` (C_psi clipped first, C_delta gets the torque left) or
+            ``'per_wheel'`` (each wheel clipped, pitch and yaw torque lost alike); None:
+            balance-first for the robust law, per wheel for the others (:attr:`balance_first`).
+        expected_delay: [s] the loop delay the controller and the observer assume: the
+            command computed at t_k acts from t_k + expected_delay (0: at once).
         bounds: the Lipschitz prolongation used inside F-tilde and G-tilde.
     """
 
-    law: str = "coupled"
+    law: str = "robust"
     k: float = 16.0
     epsilon: float = 0.1
     beta: float = 10.0
     lam: float = 10.0
     sliding_poles: tuple[float, float, float] = (-6.0, -7.0, -8.0)
     torque_limit: float = 100.0
+    lean_fraction: float = 0.4
+    lean_max: float = 0.3
+    speed_max: float = 1.0
+    saturation_margin: float = 0.2
+    gain_floor: float = 0.05
+    allocation: str | None = None
+    expected_delay: float = 0.0
     bounds: ProlongationBounds = field(default_factory=ProlongationBounds)
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
             raise ValueError(f"controller 'law' must be one of {LAWS}, got {self.law!r}")
-        for name in ("k", "epsilon", "beta", "lam", "torque_limit"):
+        if self.allocation is not None and self.allocation not in ALLOCATIONS:
+            raise ValueError(
+                f"controller 'allocation' must be one of {ALLOCATIONS}, got {self.allocation!r}"
+            )
+        for name in ("k", "epsilon", "beta", "lam", "torque_limit", "lean_max"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"controller '{name}' must be finite and > 0, got {value!r}")
+        for name, ok in (
+            ("lean_fraction", self.lean_fraction >= 0),
+            ("speed_max", self.speed_max >= 0),
+            ("expected_delay", self.expected_delay >= 0),
+            ("saturation_margin", 0 < self.saturation_margin < 1),
+            ("gain_floor", 0 <= self.gain_floor < 1),
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and ok):
+                raise ValueError(f"controller '{name}' is out of range, got {value!r}")
         poles = tuple(float(p) for p in self.sliding_poles)
         if len(poles) != 3 or not all(math.isfinite(p) and p < 0 for p in poles):
             raise ValueError("controller 'sliding_poles' must be 3 finite negative numbers")
         if len(set(poles)) != 3:
             raise ValueError("controller 'sliding_poles' must be distinct")
         object.__setattr__(self, "sliding_poles", poles)
+
+    @property
+    def balance_first(self) -> bool:
+        """Whether the wheel limit allocates balance first (``allocation``; unset: the robust
+        law does, the others clip per wheel)."""
+        if self.allocation is None:
+            return self.law == "robust"
+        return self.allocation == "balance_first"
 
 
 @dataclass(frozen=True)
@@ -145,11 +228,22 @@ def coupled_surface_coefficients(
     return k1 / scale, k2 / scale, k3 / scale
 
 
+#: Empty slope and disturbance tables: the prediction assumes neither.
+_NO_SLOPE = kernels.table(SLOPE_CHANGE, ())
+_NO_DISTURBANCE = kernels.table(SINUSOID, ())
+
+
 class ControlLaw:
-    """A law: :meth:`request` its torques, :meth:`compute` them wheel-limited (what the
-    controller node publishes; the closed loop runs the two as its phases 4 and 5)."""
+    """A law: :meth:`request` its torques, :meth:`compute` the command (what the controller
+    node publishes; the closed loop's phases 4 and 5): with ``expected_delay`` the request on
+    the estimate predicted to the time the command acts, then the wheel limit (balance first
+    or per wheel, :attr:`ControllerConfig.balance_first`)."""
 
     config: ControllerConfig
+    #: :data:`PREDICTION` record, and the commands issued (commands.COMMAND_QUEUE) that the
+    #: prediction integrates; set by :meth:`_set_up_prediction` (None: no prediction).
+    _prediction: np.ndarray | None = None
+    _issued: np.ndarray | None = None
 
     def request(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
@@ -159,12 +253,66 @@ class ControlLaw:
     def compute(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
     ) -> Command:
-        """The command for estimate ``state`` and ``alpha_hat``: :meth:`request`, wheel-limited."""
-        return limited_command(*self.request(state, alpha_hat, reference), self.config.torque_limit)
+        """The command for estimate ``state`` and ``alpha_hat`` at the sample of
+        ``reference.time`` [s]: :meth:`request` (on the predicted estimate when an expected
+        delay is set), wheel-limited."""
+        predicting = self.config.expected_delay > 0 and self._prediction is not None
+        if predicting:
+            state = kernels.predict_state(
+                self._prediction, self._issued, state_tuple(state), float(alpha_hat),
+                float(reference.time), _NO_SLOPE, _NO_DISTURBANCE,
+            )  # fmt: skip
+        config = self.config
+        command = limited_command(
+            *self.request(state, alpha_hat, reference), config.torque_limit, config.balance_first
+        )
+        if predicting:
+            self._issue(ns_from_time(reference.time), command)
+        return command
+
+    @property
+    def prediction(self) -> np.ndarray:
+        """The :data:`PREDICTION` record (delay 0 when the law does not predict)."""
+        if self._prediction is None:
+            raise AttributeError("this law has no prediction record")
+        return self._prediction
+
+    @property
+    def issued(self) -> np.ndarray:
+        """The commands issued that are still in flight (a ``commands.COMMAND_QUEUE``)."""
+        if self._issued is None:
+            raise AttributeError("this law keeps no issued commands")
+        return self._issued
+
+    def _set_up_prediction(self, model: PlantModel) -> None:
+        """Build the prediction record over ``model`` and an empty queue of issued commands."""
+        config = self.config
+        self._prediction = kernels.record(
+            PREDICTION,
+            frozen=True,
+            model=model.constants,
+            actuator=np.zeros(1, ACTUATOR),
+            alpha_limit=config.bounds.alpha,
+            delay_ns=ns_from_time(config.expected_delay),
+            step=PREDICTION_STEP,
+        )
+        self._issued = command_queue()
+
+    def _issue(self, stamp_ns: int, command: Command) -> None:
+        """Keep ``command`` for the prediction; a stamp before the newest starts a new run
+        (a restarted simulator), so the queue starts over."""
+        assert self._issued is not None
+        values = (command.c_psi, command.c_delta, command.c_left, command.c_right)
+        pushed = kernels.queue_push(self._issued, stamp_ns, *values)
+        if not pushed and stamp_ns < newest_stamp(self._issued):
+            self._issued = command_queue()
+            kernels.queue_push(self._issued, stamp_ns, *values)
 
     def _load_kernels(self) -> None:
         """Compile (or load from numba's disk cache) the kernels now, not at the first sample."""
         self.compute((0.0,) * 6, 0.0, ReferenceSample.at_rest(0.0))
+        if self._issued is not None:
+            self._issued = command_queue()
 
 
 class SlidingModeController(ControlLaw):
@@ -194,7 +342,16 @@ class SlidingModeController(ControlLaw):
             c2=c2,
             c3=c3,
             paper=cfg.law == "paper",
+            robust=cfg.law == "robust",
+            torque_limit=cfg.torque_limit,
+            lean_fraction=cfg.lean_fraction,
+            lean_max=cfg.lean_max,
+            speed_max=cfg.speed_max,
+            saturation_margin=cfg.saturation_margin,
+            gain_floor=cfg.gain_floor,
+            lean_per_torque=lean_per_torque(model),
         )
+        self._set_up_prediction(model)
         self._load_kernels()
 
     @property
@@ -207,11 +364,20 @@ class SlidingModeController(ControlLaw):
     ) -> Request:
         """Unlimited (C_psi, C_delta) [N m] and the sliding variables, for estimate ``state``
         (SI, state order) and ``alpha_hat`` [rad]: paper (S_x, S_psi, S_delta) of (19),
-        coupled (s, S_delta)."""
+        coupled (s, S_delta), robust (s, S_delta, the lean it asks for [rad])."""
         c_psi, c_delta, s0, s1, s2 = kernels.sliding_mode_command(
             self._gains, state_tuple(state), float(alpha_hat), reference.triples()
         )
-        return c_psi, c_delta, (s0, s1, s2) if self.config.law == "paper" else (s0, s1)
+        return c_psi, c_delta, (s0, s1) if self.config.law == "coupled" else (s0, s1, s2)
+
+
+def lean_per_torque(model: PlantModel) -> float:
+    """|b2| / a2 [rad / N m] of ``model`` upright on flat ground (psi'' = a2 psi + b2 C_psi):
+    the lean one N m per wheel holds at rest."""
+    from .baseline import linearize_at_upright  # baseline builds on this module
+
+    a, b = linearize_at_upright(model)
+    return abs(float(b[4, 0])) / float(a[4, 1])
 
 
 def state_tuple(state: Sequence[float]) -> tuple[float, ...]:
@@ -221,11 +387,16 @@ def state_tuple(state: Sequence[float]) -> tuple[float, ...]:
 
 
 def limited_command(
-    c_psi: float, c_delta: float, sliding: tuple[float, ...], torque_limit: float
+    c_psi: float,
+    c_delta: float,
+    sliding: tuple[float, ...],
+    torque_limit: float,
+    balance_first: bool = False,
 ) -> Command:
-    """Split (C_psi, C_delta) onto the wheels, clamp each to +-torque_limit [N m], merge back."""
-    applied_psi, applied_delta, left, right, saturated = kernels.limit_torques(
-        float(c_psi), float(c_delta), float(torque_limit)
+    """(C_psi, C_delta) onto the wheels within +-torque_limit [N m] each: clamped per wheel
+    and merged back, or ``balance_first`` (:func:`twsbr_core.kernels.allocate_torques`)."""
+    applied_psi, applied_delta, left, right, saturated = kernels.allocate_torques(
+        float(c_psi), float(c_delta), float(torque_limit), bool(balance_first)
     )
     return Command(
         c_psi=applied_psi,

@@ -686,7 +686,7 @@ def take_measurement(
         return 0.0, 0, y
     steps = 0
     if interval > 0:
-        steps = max(1, math.ceil(interval / sampling["max_substep"] - 1e-9))
+        steps = substeps(interval, sampling["max_substep"])
     return interval, steps, y_prev
 
 
@@ -700,6 +700,88 @@ def measurement_rates(
         (y[1] - y_prev[1]) / interval,
         (y[2] - y_prev[2]) / interval,
     )
+
+
+@jit
+def substeps(interval: float, max_substep: float) -> int:
+    """RK4 substeps of an observer over ``interval`` [s]: ceil(interval / max_substep)."""
+    return max(1, math.ceil(interval / max_substep - 1e-9))
+
+
+@jit
+def observer_pieces(
+    queue: Any,
+    delay_ns: int,
+    t0: float,
+    interval: float,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    max_substep: float,
+    out: np.ndarray,
+) -> int:
+    """An observer's inputs over [t0, t0 + interval] with the commands of ``queue`` acting
+    ``delay_ns`` after their stamps (the expected delay); the number of pieces.
+
+    Row i of ``out`` (capacity + 1 rows of 10): length [s], RK4 substeps, y at the piece's
+    start and end (3 + 3: y linear between the two samples, as without pieces) and the
+    command (C_psi, C_delta) [N m] acting on it (zero before the first; :func:`command_pieces`).
+    """
+    queue = fields(queue)
+    pieces = np.empty((queue["stamp_ns"].shape[0] + 1, 3))
+    n = command_pieces(queue, delay_ns, t0, interval, pieces)
+    start = 0.0  # fraction of the interval
+    for i in range(n):
+        length = pieces[i, 1]
+        end = 1.0 if i == n - 1 else (pieces[i, 0] + length - t0) / interval
+        slot = int(pieces[i, 2])
+        out[i, 0] = length
+        out[i, 1] = substeps(length, max_substep)
+        for j in range(3):
+            out[i, 2 + j] = y_prev[j] + (y[j] - y_prev[j]) * start
+            out[i, 5 + j] = y[j] if i == n - 1 else y_prev[j] + (y[j] - y_prev[j]) * end
+        out[i, 8] = queue["c_psi"][slot] if slot >= 0 else 0.0
+        out[i, 9] = queue["c_delta"][slot] if slot >= 0 else 0.0
+        start = end
+    return n
+
+
+@jit
+def predict_state(
+    prediction: Any,
+    queue: Any,
+    state: Any,
+    alpha_hat: float,
+    time: float,
+    no_slope: Any,
+    no_disturbance: Any,
+) -> tuple[float, float, float, float, float, float]:
+    """The estimate ``state`` at ``time`` [s] predicted to ``time`` + the expected delay, when
+    the command computed now acts (control.PREDICTION).
+
+    Eq. (1) of the internal model (:func:`model_advance`, RK4 at ``prediction["step"]``, no
+    disturbance, alpha = alpha-hat clamped to the prolongation bound) under the commands in
+    flight: those of ``queue`` (the controller's own, (C_L, C_R)) acting delay after their
+    stamps. ``no_slope``, ``no_disturbance``: empty slope and disturbance tables.
+    """
+    prediction = fields(prediction)
+    queue = fields(queue)
+    delay_ns = prediction["delay_ns"]
+    x = np.empty(6)
+    for i in range(6):
+        x[i] = state[i]
+    torques = np.zeros(2)
+    bound = prediction["alpha_limit"]
+    alpha = clip(alpha_hat, -bound, bound)
+    pieces = np.empty((queue["stamp_ns"].shape[0] + 1, 3))
+    for i in range(command_pieces(queue, delay_ns, time, delay_ns / 1e9, pieces)):
+        slot = int(pieces[i, 2])
+        left = queue["c_left"][slot] if slot >= 0 else 0.0
+        right = queue["c_right"][slot] if slot >= 0 else 0.0
+        model_advance(
+            prediction["model"], prediction["actuator"], x, torques, pieces[i, 0],
+            pieces[i, 1], left, right, prediction["step"], alpha, no_slope, no_disturbance,
+        )  # fmt: skip
+    return x[0], x[1], x[2], x[3], x[4], x[5]
 
 
 # --------------------------------------------------------------------------------------------
@@ -951,8 +1033,11 @@ def psi_reference(ref: Any, alpha_hat: float) -> float:
 def reference_sample(
     ref: Any, x_moves: Any, delta_moves: Any, time: float, alpha_hat: float
 ) -> tuple[tuple[float, float, float], ...]:
-    """((x_r, x_r', x_r''), (psi_ref, 0, 0), (delta_r, delta_r', delta_r'')) at ``time`` [s]."""
+    """((x_r, x_r', x_r''), (psi_ref, 0, 0), (delta_r, delta_r', delta_r'')) for the sample at
+    ``time`` [s]: at ``time + ref["lead"]``, when the command computed now acts (the expected
+    delay; 0: now)."""
     ref = fields(ref)
+    time = time + ref["lead"]
     return (
         profile_sample(ref["x_initial"], x_moves, time),
         (psi_reference(ref, alpha_hat), 0.0, 0.0),
@@ -970,12 +1055,77 @@ def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
 
 
 @jit
+def saturation_or_identity(value: float, bound: float, margin: float) -> tuple[float, float]:
+    """(sigma(value), sigma') of :func:`smooth_saturation` with its knee ``margin`` x
+    ``bound`` wide; the identity (1) when ``bound`` is 0 (that saturation is off)."""
+    if bound <= 0.0:
+        return value, 1.0
+    return smooth_saturation(value, bound, margin * bound)
+
+
+@jit
+def robust_surface(
+    ctrl: Any,
+    e_x: float,
+    e_v: float,
+    e_psi: float,
+    e_w: float,
+    psi_ref: float,
+    alpha: float,
+    f1_error: float,
+    f2_error: float,
+    g11: float,
+    g21: float,
+) -> tuple[float, float, float, float]:
+    """(s, D, den, -rho) of the robust coupled law: C_psi = -(reach(s) + D) / den.
+
+    The coupled surface with its outer loop saturated twice (nested, smooth saturations
+    sigma_B of :func:`saturation_or_identity`)::
+
+        q   = sigma_V((c1/c2) e_x)                 V = speed_max [m/s]
+        rho = sigma_L((c2/c3) (e_v + q))           L = lean bound [rad]
+        s   = e_w + c3 (e_psi + rho)
+
+    identical to the coupled s while both are inside their knees. L = min(lean_max,
+    lean_fraction x lean_per_torque x U_spare), at least 1 mrad: U_spare = U - |f1 / g11| at
+    (psi_ref, 0, alpha) is the torque left per wheel once the slope is held, and
+    lean_per_torque = |b2| / a2 the lean one N m holds at rest (upright linearization); so
+    the robot never leans further than the torque it has can bring back. s' = -reach(s) with
+    s' = f2 + g21 C_psi - psi_ref'' + c3 e_w + rho' (c2 (f1 + g11 C_psi - x_r'') + c1 q' e_v)
+    (the saturations' derivatives in the equivalent control) gives D and den = g21 +
+    rho' c2 g11, kept at least ``gain_floor`` x |g21| with g21's sign: the coupled gain
+    c2 g11 + g21 crosses zero at large lean (0.69 rad for poles -6, -7, -8), where the
+    equivalent control would push the robot over. ``f1_error`` = f1 - x_r'', ``f2_error`` =
+    f2 - psi_ref''.
+    """
+    c1, c2, c3 = ctrl["c1"], ctrl["c2"], ctrl["c3"]
+    lean = 0.0  # off
+    if ctrl["lean_fraction"] > 0.0:
+        f1_rest, _, g11_rest, _, _ = model_terms(ctrl["model"], psi_ref, 0.0, alpha)
+        spare = max(0.0, ctrl["torque_limit"] - abs(f1_rest / g11_rest))
+        held = ctrl["lean_fraction"] * ctrl["lean_per_torque"] * spare
+        lean = max(1e-3, min(ctrl["lean_max"], held))
+    margin = ctrl["saturation_margin"]
+    q, dq = saturation_or_identity((c1 / c2) * e_x, ctrl["speed_max"], margin)
+    rho, drho = saturation_or_identity((c2 / c3) * (e_v + q), lean, margin)
+    s = e_w + c3 * (e_psi + rho)
+    drift = f2_error + c3 * e_w + drho * (c2 * f1_error + c1 * dq * e_v)
+    gain = g21 + drho * c2 * g11
+    if ctrl["gain_floor"] > 0.0:  # 0: no floor
+        floor = ctrl["gain_floor"] * g21
+        gain = min(gain, floor) if g21 < 0.0 else max(gain, floor)
+    return s, drift, gain, -rho
+
+
+@jit
 def sliding_mode_command(
     ctrl: Any, state: Any, alpha_hat: float, ref: Any
 ) -> tuple[float, float, float, float, float]:
-    """(C_psi, C_delta, s0, s1, s2) of the paper law (21)+(45) or the coupled law, unlimited.
+    """(C_psi, C_delta, s0, s1, s2) of the paper law (21)+(45), the coupled law or the robust
+    coupled law (:func:`robust_surface`), unlimited.
 
-    Sliding values: paper (S_x, S_psi, S_delta) of (19); coupled (s, S_delta, NaN).
+    Sliding values: paper (S_x, S_psi, S_delta) of (19); coupled (s, S_delta, NaN); robust
+    (s, S_delta, the lean it asks for, -rho [rad]).
     """
     ctrl = fields(ctrl)
     k, eps, beta, lam = ctrl["k"], ctrl["epsilon"], ctrl["beta"], ctrl["lam"]
@@ -1006,6 +1156,11 @@ def sliding_mode_command(
     e_v = x_dot - x_r_dot
     e_psi = psi - psi_r
     e_w = psi_dot - psi_r_dot
+    if ctrl["robust"]:
+        s, drift, gain, lean = robust_surface(
+            ctrl, e_x, e_v, e_psi, e_w, psi_r, alpha_s, f1 - x_r_ddot, f2 - psi_r_ddot, g11, g21
+        )
+        return -(reaching(s, k, eps, beta) + drift) / gain, c_delta, s, s_delta, lean
     s = c1 * e_x + c2 * e_v + c3 * e_psi + e_w
     drift = c1 * e_v + c2 * (f1 - x_r_ddot) + c3 * e_w + f2 - psi_r_ddot
     c_psi = -(reaching(s, k, eps, beta) + drift) / (c2 * g11 + g21)
@@ -1042,6 +1197,26 @@ def limit_torques(
     right = max(-torque_limit, min(torque_limit, c_right))
     saturated = (left != c_left) or (right != c_right)
     return 0.5 * (left + right), 0.5 * (right - left), left, right, saturated
+
+
+@jit
+def allocate_torques(
+    c_psi: float, c_delta: float, torque_limit: float, balance_first: bool
+) -> tuple[float, float, float, float, bool]:
+    """(C_psi, C_delta, C_L, C_R, saturated) within +-limit [N m] per wheel.
+
+    ``balance_first``: C_psi is clipped to +-limit first and C_delta to what is left,
+    +-(limit - |C_psi|), so when both wheels saturate the pitch loop keeps its torque and only
+    the yaw gives way; otherwise the per-wheel clip of :func:`limit_torques` (which drops
+    pitch and yaw torque alike).
+    """
+    if not balance_first:
+        return limit_torques(c_psi, c_delta, torque_limit)
+    pitch = clip(c_psi, -torque_limit, torque_limit)
+    room = torque_limit - abs(pitch)
+    yaw = clip(c_delta, -room, room)
+    saturated = (pitch != c_psi) or (yaw != c_delta)
+    return pitch, yaw, pitch - yaw, pitch + yaw, saturated
 
 
 # --------------------------------------------------------------------------------------------

@@ -8,9 +8,16 @@ node per phase (sim, observer, reference, controller)::
     2. estimate   est_k  = observer.update(t_k, y_k, u_{k-1})     (7) over [t_{k-1}, t_k]
     3. reference  ref_k  = reference.sample(t_k, est_k.alpha)     x_r, psi_ref(alpha-hat), delta_r
     4. control    u*_k   = controller.request(est_k, ref_k)       the law's torques, unlimited
-    5. limit      u_k    = limited_command(u*_k, torque_limit)    per wheel, merged back
+    5. limit      u_k    = allocate(u*_k, torque_limit)           within the limit per wheel
        record the sample (:data:`COLUMNS`); stop if :func:`fallen` (psi_k)
     6. apply      plant.advance(T, C_L, C_R)                      RK4, through the motors
+
+Phases 4 and 5 are ``controller.compute`` (the balance-first or per-wheel allocation of
+:func:`~twsbr_core.kernels.allocate_torques`). With an expected delay d_e
+(``control.expected_delay``) the loop assumes the command of t_k acts from t_k + d_e: the
+observer integrates each interval with the commands as they act (its command queue), the
+reference is that of t_k + d_e, and the law runs on the estimate predicted to t_k + d_e over
+the commands in flight (:func:`~twsbr_core.kernels.predict_state`).
 
 The sample count is :func:`~twsbr_core.timebase.sample_count` (t_0 = 0 to the duration); u_{-1}
 is zero and the observer's first sample only sets its time origin
@@ -57,7 +64,7 @@ import numpy as np
 from . import kernels
 from .baseline import LINEAR_OBSERVER, LQR, LinearObserver, LqrController
 from .commands import COMMAND_QUEUE
-from .control import SLIDING_MODE, Command, ControlLaw, SlidingModeController, limited_command
+from .control import PREDICTION, SLIDING_MODE, Command, ControlLaw, SlidingModeController
 from .kernels import FALL_PITCH as FALL_PITCH  # the fall rule, re-exported with the loop
 from .kernels import fallen as fallen
 from .models import make_model
@@ -101,25 +108,29 @@ def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator)
 
 
 def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver:
-    """Observer (7), or the baseline's linear observer when the law is ``lqr``."""
+    """Observer (7), or the baseline's linear observer when the law is ``lqr``; both with the
+    controller's expected delay (their command queue)."""
     model = make_model(scenario.control_model, scenario.robot)
+    delay = scenario.controller.expected_delay
     if scenario.controller.law == "lqr":
-        return LinearObserver(model, scenario.observer)
-    return AdaptiveObserver(model, scenario.observer)
+        return LinearObserver(model, scenario.observer, expected_delay=delay)
+    return AdaptiveObserver(model, scenario.observer, expected_delay=delay)
 
 
 def build_reference(scenario: Scenario) -> ReferenceGenerator:
+    """x_r, psi_ref, delta_r, led by the controller's expected delay."""
     return ReferenceGenerator(
         make_model(scenario.control_model, scenario.robot),
         scenario.x_reference,
         scenario.delta_reference,
         psi_mode=scenario.psi_reference,
         alpha_limit=scenario.alpha_limit,
+        lead=scenario.controller.expected_delay,
     )
 
 
 def build_controller(scenario: Scenario) -> SlidingModeController | LqrController:
-    """The scenario's law: sliding mode (coupled or paper), or the LQR baseline."""
+    """The scenario's law: sliding mode (robust, coupled or paper), or the LQR baseline."""
     model = make_model(scenario.control_model, scenario.robot)
     if scenario.controller.law == "lqr":
         return LqrController(model, scenario.controller)
@@ -283,8 +294,7 @@ class ClosedLoop:
         y = self.measure()
         estimate = self.observer.update(t, y, self._held)
         reference = self.reference.sample(t, estimate.alpha)
-        request = self.controller.request(estimate.state, estimate.alpha, reference)
-        command = limited_command(*request, self.controller.config.torque_limit)
+        command = self.controller.compute(estimate.state, estimate.alpha, reference)
         self._held = (command.c_psi, command.c_delta)
         state = plant.state
         row = sample_row(t, state, plant.alpha, y, estimate, reference, command)
@@ -335,8 +345,11 @@ class ClosedLoop:
             reference=self.reference.params,
             controller=_gains_or_zero(sliding, SLIDING_MODE),
             lqr=_gains_or_zero(lqr, LQR),
+            prediction=controller.prediction,
+            issued=controller.issued,
             baseline=baseline,
             torque_limit=controller.config.torque_limit,
+            balance_first=controller.config.balance_first,
             step_ns=self.step_ns,
             n_samples=self.n_samples,
             k=0,
@@ -370,8 +383,11 @@ ROBOT = kernels.struct(
     ("reference", REFERENCE),
     ("controller", SLIDING_MODE),
     ("lqr", LQR),
+    ("prediction", PREDICTION),  # the law's prediction over the expected delay (phase 4)
+    ("issued", COMMAND_QUEUE),  # the commands the law issued (what the prediction integrates)
     ("baseline", np.bool_),  # LQR + Luenberger observer instead of a sliding mode + (7)
     ("torque_limit", np.float64),  # phase 5, per wheel [N m]
+    ("balance_first", np.bool_),  # phase 5: balance-first allocation, else per wheel
     ("step_ns", np.int64),  # control period [ns]
     ("n_samples", np.int64),
     ("k", np.int64),  # next sample
@@ -410,6 +426,26 @@ def _gains_or_zero(part: Any, dtype: np.dtype) -> Any:
 
 
 @kernels.jit
+def _observe(
+    robot: Any,
+    interval: float,
+    steps: int,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    u: tuple[float, float],
+) -> None:
+    """Phase 2's integration over one interval (or piece) with u held, by the robot's observer."""
+    if robot["baseline"]:
+        kernels.linear_observer_integrate(
+            robot["linear_observer"], robot["linear_state"], interval, steps, y_prev, y, u
+        )
+    else:
+        kernels.adaptive_observer_integrate(
+            robot["observer"], robot["adaptive_state"], interval, steps, y_prev, y, u
+        )
+
+
+@kernels.jit
 def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.ndarray) -> None:
     """Sample ``robot.k`` of one robot (phases 1-6), its ``row`` of the time series filled.
 
@@ -421,40 +457,63 @@ def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.nd
     state = robot["plant_state"]
     # 1. measure
     y = kernels.measure(robot["plant"], state, noise, robot["step_ns"] / NS_PER_S)
-    # 2. estimate, over [t_{k-1}, t_k] with u_{k-1} held
+    # 2. estimate, over [t_{k-1}, t_k] with u_{k-1} held (or the queued commands as they act)
     u = (robot["held_psi"], robot["held_delta"])
-    if robot["baseline"]:
-        x_hat = robot["linear_state"]
-        interval, steps, y_prev = kernels.take_measurement(robot["sampling"], x_hat, t, y)
-        if steps > 0:
-            kernels.linear_observer_integrate(
-                robot["linear_observer"], x_hat, interval, steps, y_prev, y, u
-            )
+    sampling = robot["sampling"]
+    baseline = robot["baseline"]
+    if sampling["delay_ns"] > 0 and k > 0:
+        kernels.queue_push(sampling["queue"], t_ns - robot["step_ns"], u[0], u[1], 0.0, 0.0)
+    x_hat, z = robot["linear_state"], robot["adaptive_state"]
+    t_previous = sampling["time"]
+    if baseline:  # two calls: the two states are different numba types
+        interval, steps, y_prev = kernels.take_measurement(sampling, x_hat, t, y)
+    else:
+        interval, steps, y_prev = kernels.take_measurement(sampling, z, t, y)
+    if steps > 0 and sampling["delay_ns"] == 0:
+        _observe(robot, interval, steps, y_prev, y, u)
+    elif steps > 0:
+        pieces = np.empty((sampling["queue"]["stamp_ns"].shape[0] + 1, 10))
+        n = kernels.observer_pieces(
+            sampling["queue"], sampling["delay_ns"], t_previous, interval, y_prev, y,
+            sampling["max_substep"], pieces,
+        )  # fmt: skip
+        for i in range(n):
+            piece = pieces[i]  # not ``row``: that is this sample's output
+            _observe(
+                robot, piece[0], int(piece[1]), (piece[2], piece[3], piece[4]),
+                (piece[5], piece[6], piece[7]), (piece[8], piece[9]),
+            )  # fmt: skip
+    if baseline:
         estimate = (x_hat[0], x_hat[1], x_hat[2], x_hat[3], x_hat[4], x_hat[5])
         alpha_hat, gain = 0.0, math.nan
     else:
-        z = robot["adaptive_state"]
-        interval, steps, y_prev = kernels.take_measurement(robot["sampling"], z, t, y)
-        if steps > 0:
-            kernels.adaptive_observer_integrate(robot["observer"], z, interval, steps, y_prev, y, u)
         estimate, alpha_hat, gain = kernels.adaptive_observer_estimate(z)
-    # 3. reference
+    # 3. reference (for the time the command acts: t + the expected delay)
     reference = kernels.reference_sample(
         robot["reference"], tables.x_moves, tables.delta_moves, t, alpha_hat
     )
-    # 4. control
-    if robot["baseline"]:
-        c_psi, c_delta = kernels.lqr_command(robot["lqr"], estimate, reference)
+    # 4. control, on the estimate predicted over the expected delay
+    predicting = robot["prediction"]["delay_ns"] > 0
+    command_state = estimate
+    if predicting:
+        command_state = kernels.predict_state(
+            robot["prediction"], robot["issued"], estimate, alpha_hat, t,
+            tables.slope_changes[:0], tables.disturbance[:0],
+        )  # fmt: skip
+    if baseline:
+        c_psi, c_delta = kernels.lqr_command(robot["lqr"], command_state, reference)
         sliding = (math.nan, math.nan, math.nan)
     else:
         c_psi, c_delta, s0, s1, s2 = kernels.sliding_mode_command(
-            robot["controller"], estimate, alpha_hat, reference
+            robot["controller"], command_state, alpha_hat, reference
         )
         sliding = (s0, s1, s2)
     # 5. limit
-    c_psi, c_delta, c_left, c_right, _ = kernels.limit_torques(
-        c_psi, c_delta, robot["torque_limit"]
+    c_psi, c_delta, c_left, c_right, _ = kernels.allocate_torques(
+        c_psi, c_delta, robot["torque_limit"], robot["balance_first"]
     )
+    if predicting:
+        kernels.queue_push(robot["issued"], t_ns, c_psi, c_delta, c_left, c_right)
     robot["held_psi"] = c_psi
     robot["held_delta"] = c_delta
     alpha = kernels.slope_at(robot["plant"]["slope_initial"], tables.slope_changes, t)

@@ -16,6 +16,13 @@ fixed-step RK4 substeps no longer than ``max_substep``; the measurement is inter
 linearly between the two samples and the input held (zero-order hold), so an irregular or
 missing sample only lengthens one interval. The right-hand side and the RK4 substeps are
 :func:`twsbr_core.kernels.adaptive_observer_integrate` (the same code the batch loop runs).
+
+Command queue: with an expected delay d_e (``control.expected_delay``) the input is not the
+command of the previous sample held, but the commands as they are expected to act: each
+command the observer is given joins its queue (stamped with its sample) and acts on
+[t_j + d_e, t_{j+1} + d_e); an interval is integrated piecewise, split where the acting
+command changes (:func:`twsbr_core.kernels.observer_pieces`), y still linear between the two
+samples. So the estimate, and alpha-hat, stay consistent with a plant whose commands act late.
 """
 
 from __future__ import annotations
@@ -28,15 +35,18 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from . import kernels
+from .commands import COMMAND_QUEUE, command_queue
 from .models import MODEL_CONSTANTS, PlantModel
 from .prolongation import PROLONGATION_BOUNDS, ProlongationBounds
+from .timebase import ns_from_time
 
 # Section 4 of the paper: initial estimate and gains.
 PAPER_INITIAL_ESTIMATE = (0.1, 0.24, 0.5, 0.5, 0.5, 0.0)
 PAPER_INITIAL_ALPHA = 0.0
 
-#: A sampled observer's bookkeeping (:attr:`SampledObserver.sampling`): its settings and the
-#: last measurement y = (x [m], psi [rad], delta [rad]) at ``time`` [s] (``started`` after it).
+#: A sampled observer's bookkeeping (:attr:`SampledObserver.sampling`): its settings, the
+#: last measurement y = (x [m], psi [rad], delta [rad]) at ``time`` [s] (``started`` after it)
+#: and, with an expected delay [ns] (0: none), the commands it was given (their queue).
 SAMPLING = kernels.struct(
     ("max_substep", np.float64),
     ("start_at_measurement", np.bool_),
@@ -45,6 +55,8 @@ SAMPLING = kernels.struct(
     ("y_x", np.float64),
     ("y_psi", np.float64),
     ("y_delta", np.float64),
+    ("delay_ns", np.int64),
+    ("queue", COMMAND_QUEUE),
 )
 
 #: The gains of observer (7) the kernels read (:attr:`AdaptiveObserver.gains`): the internal
@@ -94,11 +106,14 @@ class ObserverConfig:
         p_max: upper bound on P. Not in (7): when C Y fades (alpha-hat at its prolongation
             bound, no excitation) P' = theta P grows without limit and the gain Y P Y^T makes
             the ODE stiff; the cap keeps the discretization stable. Inactive in normal runs.
-        initial_estimate: xh(0) = [x, psi, delta, x', psi', delta'] (SI), section 4.
+        initial_estimate: xh(0) = [x, psi, delta, x', psi', delta'] (SI); default at rest
+            (the paper's section-4 values, :data:`PAPER_INITIAL_ESTIMATE`, are pinned by the
+            shipped paper scenarios).
         initial_alpha: rho-hat(0) [rad], section 4.
-        start_at_measurement: when True, the positions of xh(0) are the first measurement
-            instead of ``initial_estimate[:3]`` (velocities and alpha-hat keep theirs). What
-            a real robot wants; False (the paper's wrong start) in the shipped scenarios.
+        start_at_measurement: when True (default), the positions of xh(0) are the first
+            measurement instead of ``initial_estimate[:3]`` (velocities and alpha-hat keep
+            theirs): what a real robot wants. False (the paper's wrong start) in the shipped
+            paper scenarios.
         bounds: the Lipschitz prolongation of section 3.
     """
 
@@ -107,9 +122,9 @@ class ObserverConfig:
     output_gain: float = 1.0
     max_substep: float = 1e-3
     p_max: float = 1e3
-    initial_estimate: tuple[float, ...] = PAPER_INITIAL_ESTIMATE
+    initial_estimate: tuple[float, ...] = (0.0,) * 6
     initial_alpha: float = PAPER_INITIAL_ALPHA
-    start_at_measurement: bool = False
+    start_at_measurement: bool = True
     bounds: ProlongationBounds = field(default_factory=ProlongationBounds)
 
     def __post_init__(self) -> None:
@@ -153,9 +168,12 @@ class SampledObserver:
     """
 
     config: ObserverConfig
+    #: [s] the loop delay the observer assumes (its command queue; 0: the input is held).
+    expected_delay: float = 0.0
 
     def reset(self) -> None:
-        """Back to the configured initial estimate (and, for (7), Y = 0, P = P(0))."""
+        """Back to the configured initial estimate (and, for (7), Y = 0, P = P(0)); the
+        command queue empties."""
         self._reset_state()
         self._sampling = kernels.record(
             SAMPLING,
@@ -166,7 +184,10 @@ class SampledObserver:
             y_x=0.0,
             y_psi=0.0,
             y_delta=0.0,
+            delay_ns=ns_from_time(self.expected_delay),
+            queue=command_queue(),
         )
+        self._pieces = np.empty((len(self._sampling[0]["queue"]["stamp_ns"]) + 1, 10))
 
     @property
     def sampling(self) -> np.ndarray:
@@ -180,12 +201,19 @@ class SampledObserver:
         return float(last["time"]) if last["started"] else None
 
     def update(
-        self, time: float, measurement: Sequence[float], control: Sequence[float]
+        self,
+        time: float,
+        measurement: Sequence[float],
+        control: Sequence[float],
+        control_time: float | None = None,
     ) -> Estimate:
         """Advance to ``time`` [s] and take in ``measurement`` y = [x, psi, delta] (m, rad, rad).
 
-        ``control`` = (C_psi, C_delta) [N m] is the input applied since the previous
-        measurement (held). The first call only sets the time origin.
+        ``control`` = (C_psi, C_delta) [N m] is the command computed at ``control_time`` [s]
+        (default: the previous measurement's time): without an expected delay it is the input
+        held since the previous measurement; with one it joins the command queue and the
+        interval is integrated with the commands as they act. The first call only sets the
+        time origin.
 
         Raises:
             ValueError: if ``time`` goes backwards or the measurement is not 3 finite numbers.
@@ -196,11 +224,28 @@ class SampledObserver:
         last = self.time
         if last is not None and time < last:
             raise ValueError(f"measurement time went backwards: {time} < {last}")
+        u = (float(control[0]), float(control[1]))
+        queue = self._sampling["queue"]  # a view: the kernels write the record in place
+        delay_ns = int(self._sampling[0]["delay_ns"])
+        if delay_ns and last is not None:
+            stamp = ns_from_time(last if control_time is None else control_time)
+            kernels.queue_push(queue, stamp, u[0], u[1], 0.0, 0.0)
         interval, steps, y_prev = kernels.take_measurement(
             self._sampling, self._state_vector(), float(time), y
         )
-        if steps > 0:
-            self._integrate(interval, steps, y_prev, y, (float(control[0]), float(control[1])))
+        if steps > 0 and not delay_ns:
+            self._integrate(interval, steps, y_prev, y, u)
+        elif steps > 0:
+            pieces = self._pieces
+            n = kernels.observer_pieces(
+                queue, delay_ns, last, interval, y_prev, y,
+                self.config.max_substep, pieces,
+            )  # fmt: skip
+            for row in pieces[:n]:
+                self._integrate(
+                    float(row[0]), int(row[1]), (row[2], row[3], row[4]),
+                    (row[5], row[6], row[7]), (row[8], row[9]),
+                )  # fmt: skip
         return self.estimate()
 
     def _load_kernels(self) -> None:
@@ -210,6 +255,8 @@ class SampledObserver:
         """
         self.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0))
         self.update(self.config.max_substep, (0.0, 0.0, 0.0), (0.0, 0.0))
+        if self.expected_delay:
+            self.update(2.0 * self.config.max_substep, (0.0, 0.0, 0.0), (0.0, 0.0))
         self.reset()
 
     def estimate(self) -> Estimate:
@@ -236,9 +283,13 @@ class SampledObserver:
 class AdaptiveObserver(SampledObserver):
     """Observer (7) as a sampled-data estimator: call :meth:`update` with each measurement."""
 
-    def __init__(self, model: PlantModel, config: ObserverConfig | None = None) -> None:
+    def __init__(
+        self, model: PlantModel, config: ObserverConfig | None = None, *,
+        expected_delay: float = 0.0,
+    ) -> None:
         self.model = model
         self.config = config or ObserverConfig()
+        self.expected_delay = expected_delay
         s_bar = solve_s_bar(3)
         a, _, c = observer_matrices(3)
         # The structure S^-1 C^T = [l1 I; l2 I] is what makes the scalar code below valid.

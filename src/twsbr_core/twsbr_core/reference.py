@@ -29,13 +29,15 @@ MOVE = kernels.struct(
 
 #: What ``kernels.reference_sample`` reads besides the move tables
 #: (:attr:`ReferenceGenerator.params`): the internal model, psi_ref by eq. (18) or exact, the
-#: clamp on alpha-hat [rad], and the initial x_r [m] and delta_r [rad].
+#: clamp on alpha-hat [rad], the initial x_r [m] and delta_r [rad], and the lead [s] (the
+#: expected delay: the reference of sample t_k is that of t_k + lead).
 REFERENCE = kernels.struct(
     ("model", MODEL_CONSTANTS),
     ("paper_mode", np.bool_),
     ("alpha_limit", np.float64),
     ("x_initial", np.float64),
     ("delta_initial", np.float64),
+    ("lead", np.float64),
 )
 
 #: (value, rate, acceleration) of one reference coordinate, SI.
@@ -149,6 +151,8 @@ class ReferenceGenerator:
         psi_mode: ``'exact'`` (static equilibrium of ``model``) or ``'paper'`` (eq. (18)).
         alpha_limit: |alpha-hat| used for psi_ref is clamped here [rad], so a wild estimate
             cannot ask for a wild lean.
+        lead: [s] the sample at t gets the references of t + lead: the expected delay, so a
+            command is computed for the time it acts (0: now).
     """
 
     def __init__(
@@ -158,6 +162,7 @@ class ReferenceGenerator:
         delta_profile: Profile = Profile(),
         psi_mode: str = "exact",
         alpha_limit: float = 0.5,
+        lead: float = 0.0,
     ) -> None:
         if psi_mode not in PSI_REFERENCE_MODES:
             raise ValueError(f"psi reference mode must be one of {PSI_REFERENCE_MODES}")
@@ -176,6 +181,7 @@ class ReferenceGenerator:
             alpha_limit=alpha_limit,
             x_initial=x_profile.initial,
             delta_initial=delta_profile.initial,
+            lead=lead,
         )
         self.sample(0.0, 0.0)  # load the kernels now, not at the first sample
 
@@ -189,7 +195,8 @@ class ReferenceGenerator:
         return kernels.psi_reference(self._params, float(alpha_hat))
 
     def sample(self, time: float, alpha_hat: float) -> ReferenceSample:
-        """x_r, psi_ref(alpha_hat), delta_r at ``time`` [s] for slope estimate ``alpha_hat``."""
+        """x_r, psi_ref(alpha_hat), delta_r for the sample at ``time`` [s] (their values at
+        ``time`` + lead) and slope estimate ``alpha_hat``."""
         x, psi, delta = kernels.reference_sample(
             self._params, self._x_moves, self._delta_moves, float(time), float(alpha_hat)
         )

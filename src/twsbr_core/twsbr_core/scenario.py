@@ -97,7 +97,10 @@ class Scenario:
 
     def delays(self) -> dict[str, float]:
         """The delays [s] a queue of commands must serve, by tunable name."""
-        return {"actuator.delay": self.actuator.delay}
+        return {
+            "actuator.delay": self.actuator.delay,
+            "control.expected_delay": self.controller.expected_delay,
+        }
 
 
     @property

@@ -43,7 +43,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .control import LAWS, ControllerConfig
+from .control import ALLOCATIONS, LAWS, ControllerConfig
 from .devices import ActuatorConfig, SensorConfig
 from .models import MODELS
 from .observer import ObserverConfig
@@ -456,9 +456,10 @@ _ROWS: list[Tunable] = [
     # --- scenario: control ---------------------------------------------------------------
     Tunable("control.model", STR, "", "Internal model of observer, reference and controller.",
             choices=tuple(sorted(MODELS)), field="control_model"),
-    Tunable("control.law", STR, "", "Control law: coupled (default, balances), paper "
-            "((21) with (45)) or lqr (LQR + linear observer, no slope estimate).",
-            choices=LAWS, field="controller.law"),
+    Tunable("control.law", STR, "", "Control law: robust (default: the coupled law within the "
+            "torque it has, balance first, optionally delay-compensated), coupled (balances "
+            "with torque to spare), paper ((21) with (45)) or lqr (LQR + linear observer, no "
+            "slope estimate).", choices=LAWS, field="controller.law"),
     Tunable("control.k", FLOAT, "N m", "Reaching gain k of (21).", positive(1e4),
             field="controller.k"),
     Tunable("control.epsilon", FLOAT, "", "Boundary-layer width eps of (21).", positive(100.0),
@@ -466,12 +467,38 @@ _ROWS: list[Tunable] = [
     Tunable("control.beta", FLOAT, "1/s", "Linear reaching gain beta of (21).", positive(1e4),
             field="controller.beta"),
     Tunable("control.lambda", FLOAT, "1/s", "lambda of the sliding variable (19); the yaw "
-            "channel of both laws.", positive(1e4), field="controller.lam"),
-    Tunable("control.sliding_poles", FLOATS, "1/s", "Coupled law: 3 distinct poles of the "
-            "sliding x/psi dynamics.", Range(-1e4, 0.0, high_open=True), length=3,
+            "channel of every sliding-mode law.", positive(1e4), field="controller.lam"),
+    Tunable("control.sliding_poles", FLOATS, "1/s", "Coupled and robust laws: 3 distinct "
+            "poles of the sliding x/psi dynamics.", Range(-1e4, 0.0, high_open=True), length=3,
             field="controller.sliding_poles"),
     Tunable("control.torque_limit", FLOAT, "N m", "Per-wheel |C_L|, |C_R| limit the "
-            "controller applies after the split.", positive(1e4), field="controller.torque_limit"),
+            "controller assumes and applies after the split.", positive(1e4),
+            field="controller.torque_limit"),
+    Tunable("control.allocation", STR, "", "Wheel limit: balance_first (C_psi clipped first, "
+            "C_delta gets the torque left) or per_wheel (each wheel clipped: pitch and yaw "
+            "torque lost alike).", choices=ALLOCATIONS, default=UNSET,
+            unset="balance_first with law robust, per_wheel otherwise",
+            field="controller.allocation"),
+    Tunable("control.lean_fraction", FLOAT, "", "robust: the lean bound of the surface is "
+            "this fraction of the lean the spare torque (limit minus the slope's holding "
+            "torque) holds at rest (0: no lean bound).", closed(0.0, 10.0),
+            field="controller.lean_fraction"),
+    Tunable("control.lean_max", FLOAT, "rad", "robust: cap of the lean bound.",
+            positive(1.5), field="controller.lean_max"),
+    Tunable("control.speed_max", FLOAT, "m/s", "robust: bound of the surface's speed demand "
+            "(0: none).", closed(0.0, 100.0), field="controller.speed_max"),
+    Tunable("control.saturation_margin", FLOAT, "", "robust: fraction of each bound over "
+            "which its smooth saturation bends.", Range(0.0, 1.0, low_open=True,
+                                                         high_open=True),
+            field="controller.saturation_margin"),
+    Tunable("control.gain_floor", FLOAT, "", "robust: the input gain of s' is kept at least "
+            "this fraction of |g21| with g21's sign (0: no floor).",
+            Range(0.0, 1.0, high_open=True), field="controller.gain_floor"),
+    Tunable("control.expected_delay", FLOAT, _S, "The loop delay the observer and controller "
+            "assume (any value, at most 62 control periods): the observer integrates the "
+            "commands as they act, the law runs on the estimate predicted to the time its "
+            "command acts, the reference is that time's (0: none).", closed(0.0, 0.25),
+            field="controller.expected_delay"),
     Tunable("control.psi_reference", STR, "", "psi_ref from alpha-hat: exact (equilibrium of "
             "the internal model) or paper (eq. 18).", choices=PSI_REFERENCE_MODES,
             field="psi_reference"),
@@ -492,12 +519,14 @@ _ROWS: list[Tunable] = [
     Tunable("observer.max_substep", FLOAT, _S, "Longest RK4 substep of (7) between "
             "measurements.", closed(1e-6, 0.1), field="observer.max_substep"),
     Tunable("observer.initial_estimate", FLOATS, "m, rad, rad, m/s, rad/s, rad/s",
-            "xh(0) (section 4).", closed(-1e3, 1e3), length=6,
+            "xh(0); default at rest (the paper scenarios pin section 4's values).",
+            closed(-1e3, 1e3), length=6,
             field="observer.initial_estimate"),
     Tunable("observer.initial_alpha", FLOAT, "rad", "rho-hat(0), the initial slope estimate.",
             closed(-1.5, 1.5), field="observer.initial_alpha"),
     Tunable("observer.start_at_measurement", BOOL, "", "true: the positions of xh(0) are the "
-            "first measurement (velocities and alpha-hat keep theirs).",
+            "first measurement (velocities and alpha-hat keep theirs); false in the paper "
+            "scenarios (the paper's start).",
             field="observer.start_at_measurement"),
     # --- scenario: reference -------------------------------------------------------------
     Tunable("reference.alpha_limit", FLOAT, "rad", "|alpha-hat| is clamped here before "

@@ -45,3 +45,13 @@ def scenario_with_devices(law: str, duration: float = 1.5) -> Scenario:
             sample_jitter_std=2e-4,
         ),
     )
+
+
+def scenario_with_expected_delay(law: str, duration: float = 1.5) -> Scenario:
+    """:func:`scenario_with_devices` with the controller and observer told a loop delay
+    (``control.expected_delay``, 1.5 periods: the command queues, the prediction, the led
+    reference) that is not the actuator's."""
+    base = scenario_with_devices(law, duration)
+    return dataclasses.replace(
+        base, controller=dataclasses.replace(base.controller, expected_delay=0.0075)
+    )

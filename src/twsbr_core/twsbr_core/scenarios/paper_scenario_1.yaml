@@ -22,6 +22,7 @@ observer:
   p0: 1.0
   initial_estimate: [0.1, 0.24, 0.5, 0.5, 0.5, 0.0]
   initial_alpha: 0.0
+  start_at_measurement: false     # the paper's initial estimate, as printed
 reference:
   x: {initial: 0.0, moves: [{start: 5.0, distance: 4.0, max_speed: 0.2, max_acceleration: 0.1}]}
   delta: {initial: 0.0, moves: []}
