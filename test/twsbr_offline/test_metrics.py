@@ -22,7 +22,7 @@ def test_metrics_json_keys(short_run: Path) -> None:
     assert metrics["sim_seconds"] == pytest.approx(6.0)
     assert metrics["wall_seconds"] > 0
     assert metrics["scenario"] == {
-        "name": "paper_scenario_1", "law": "coupled", "plant_model": "physical",
+        "name": "paper_scenario_1", "law": "robust", "plant_model": "physical",
         "control_model": "physical", "control_rate": 200.0, "duration": 6.0,
     }  # fmt: skip
     assert not (short_run / "figures").exists()

@@ -227,7 +227,7 @@ def test_cli_writes_runs_summary_and_figures(mc_run: Path) -> None:
         )  # fmt: skip
         assert row["sim_seconds"] == pytest.approx(6.0) or row["fell"]
     summary = json.loads((mc_run / "summary.json").read_text())
-    assert summary["n"] == 3 and summary["seed"] == 5 and summary["law"] == "coupled"
+    assert summary["n"] == 3 and summary["seed"] == 5 and summary["law"] == "robust"
     assert summary["vary"] == [str(parse_spec(s)) for s in DEFAULT_VARY]
     assert summary["successes"] == sum(r["success"] for r in rows)
     assert summary["success_rate"] == pytest.approx(summary["successes"] / 3)

@@ -316,7 +316,7 @@ def test_balanced_run_scenario_and_metric_tables(balanced: Path) -> None:
     page = (balanced / 'report.html').read_text()
     table = page[page.index('<table id="scenario">'):]
     table = table[:table.index('</table>')]
-    for text in ('paper_scenario_1', '<td>control law</td><td>coupled</td>',
+    for text in ('paper_scenario_1', '<td>control law</td><td>robust</td>',
                  '<td>plant model</td><td>physical</td>', '200 Hz (period 5 ms)',
                  '<td>100 N m</td>', 'from t = 20 s ramp to 0.1 rad over 1 s',
                  'd1 (x) = -0.3 sin(9.425 t) m/s^2', 'd2 (psi) = -0.02 sin(6.283 t + 3.142) '

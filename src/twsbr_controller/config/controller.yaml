@@ -6,7 +6,7 @@
   ros__parameters:
     scenario: paper_scenario_1
     # control:
-      # law: coupled                         # coupled | paper | lqr; unset: the scenario's value
+      # law: robust                          # robust | coupled | paper | lqr; unset: the scenario's value
       # model: physical                      # paper | physical; unset: the scenario's value
       # k: 16.0                              # [N m] (0, 10000]; unset: the scenario's value
       # epsilon: 0.1                         # (0, 100]; unset: the scenario's value
@@ -14,6 +14,13 @@
       # lambda: 10.0                         # [1/s] (0, 10000]; unset: the scenario's value
       # sliding_poles: [-6.0, -7.0, -8.0]    # [1/s] [-10000, 0), 3 values; unset: the scenario's value
       # torque_limit: 100.0                  # [N m] (0, 10000]; unset: the scenario's value
+      # allocation:                          # balance_first | per_wheel; unset: the scenario's value
+      # lean_fraction: 0.4                   # [0, 10]; unset: the scenario's value
+      # lean_max: 0.3                        # [rad] (0, 1.5]; unset: the scenario's value
+      # speed_max: 1.0                       # [m/s] [0, 100]; unset: the scenario's value
+      # saturation_margin: 0.2               # (0, 1); unset: the scenario's value
+      # gain_floor: 0.05                     # [0, 1); unset: the scenario's value
+      # expected_delay: 0.0                  # [s] [0, 0.25]; unset: the scenario's value
     wheel_joints: [left_wheel_joint, right_wheel_joint] # 2 values
     estimate_timeout: 0.5                    # [s] [0, 3600]
     fall_pitch: 1.0                          # [rad] [0.01, 3.14159]

@@ -92,6 +92,8 @@ PARAMETERS = (
     'scenario', 'control.law', 'control.model', 'control.k', 'control.epsilon', 'control.beta',
     'control.lambda', 'control.sliding_poles', 'control.torque_limit', 'wheel_joints',
     'estimate_timeout', 'fall_pitch', 'diagnostics_period', 'clock_from_stamps',
+    'control.allocation', 'control.lean_fraction', 'control.lean_max', 'control.speed_max',
+    'control.saturation_margin', 'control.gain_floor', 'control.expected_delay',
 )
 
 #: Unpaired inputs kept per stream (by stamp); older ones are dropped, so a stream that

@@ -9,10 +9,12 @@ with the measurement's stamp t_k:
   scalar adaptation gain P of (7) (a covariance-like gain, rad^2 per unit of Y^T Y).
 
 The observer integrates [t_{k-1}, t_k] with the torques applied over that interval, i.e. the
-``control_effort`` stamped t_{k-1}. With ``use_sim_time`` (lockstep) a measurement waits for
-that command (buffered; at most ``command_wait_timeout`` seconds of wall time, then the latest
-command is used); on wall time (realtime) the latest command received is used. A measurement
-with the stamp of the previous one is a resend: the last estimate is published again.
+``control_effort`` stamped t_{k-1} (with ``control.expected_delay``: the commands as they
+act, each by its stamp: the observer's command queue). With ``use_sim_time`` (lockstep) a
+measurement waits for that command (buffered; at most ``command_wait_timeout`` seconds of
+wall time, then the latest command is used); on wall time (realtime) the latest command
+received is used. A measurement with the stamp of the previous one is a resend: the last
+estimate is published again.
 
 Safety: both inputs are validated (names, lengths, NaN/Inf, absurd magnitudes, stamps that go
 backwards or jump far ahead); a rejected message is counted by reason, warned about
@@ -75,7 +77,7 @@ PARAMETERS = (
     'scenario', 'rate', 'control.model', 'control.law', 'observer.theta', 'observer.p0',
     'observer.output_gain', 'observer.max_substep', 'observer.initial_estimate',
     'observer.initial_alpha', 'observer.start_at_measurement', 'command_wait_timeout',
-    'diagnostics_period', 'clock_from_stamps',
+    'diagnostics_period', 'clock_from_stamps', 'control.expected_delay',
 )
 
 
@@ -96,6 +98,7 @@ class ObserverNode(Node):
         self._pending: deque[tuple[int, tuple[float, float, float], float]] = deque()
         self._controls: dict[int, tuple[float, float]] = {}  # stamp -> (C_psi, C_delta)
         self._latest_control = (0.0, 0.0)
+        self._latest_control_ns: int | None = None  # its stamp
         self._have_estimate = False
         self.health = NodeHealth(self, self._status)
         self._measurement_check = self.health.input(topics.MEASURED_POSITIONS, VectorCheck(
@@ -162,6 +165,7 @@ class ObserverNode(Node):
             return
         control = (c_psi, c_delta)
         self._latest_control = control
+        self._latest_control_ns = ns
         if self._last_ns is None or ns >= self._last_ns:
             self._controls[ns] = control
             if len(self._controls) > MAX_BUFFERED:  # commands for samples never measured
@@ -186,6 +190,7 @@ class ObserverNode(Node):
         """Feed buffered measurements to the observer, in order, as their inputs are known."""
         while self._pending:
             ns, y, _ = self._pending[0]
+            control_ns = self._last_ns  # the command of the previous sample
             if self._last_ns is None:
                 control = self._latest_control  # first sample: only sets the time origin
             elif self.wait_for_command and not force:
@@ -193,11 +198,13 @@ class ObserverNode(Node):
                 if found is None:
                     return  # wait for the command of the previous sample
                 control = found
+            elif self._last_ns in self._controls:
+                control = self._controls[self._last_ns]
             else:
-                control = self._controls.get(self._last_ns, self._latest_control)
+                control, control_ns = self._latest_control, self._latest_control_ns
             force = False
             _, _, received = self._pending.popleft()
-            estimate = self._update(ns, y, control)
+            estimate = self._update(ns, y, control, control_ns)
             if estimate is None:
                 continue
             self.dropouts.observe(time_from_ns(ns))
@@ -210,16 +217,19 @@ class ObserverNode(Node):
             self.health.latency.add(time.monotonic() - received)
 
     def _update(
-        self, ns: int, y: tuple[float, float, float], control: tuple[float, float]
+        self, ns: int, y: tuple[float, float, float], control: tuple[float, float],
+        control_ns: int | None = None,
     ) -> Estimate | None:
-        """observer.update, with the estimate checked against sane bounds.
+        """observer.update (``control`` stamped ``control_ns``, for its command queue), with
+        the estimate checked against sane bounds.
 
         An estimate out of bounds (or an update that fails) resets the observer, which then
         starts again from its initial estimate at this measurement; None if even that fails.
         """
         t = time_from_ns(ns)
+        control_time = None if control_ns is None else time_from_ns(control_ns)
         try:
-            estimate = self.observer.update(t, y, control)
+            estimate = self.observer.update(t, y, control, control_time)
             self._check_estimate(estimate)
             return estimate
         except (ValueError, ArithmeticError) as exc:  # RejectedInput is a ValueError

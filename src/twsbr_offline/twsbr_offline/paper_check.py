@@ -40,7 +40,7 @@ def _runs() -> dict[str, SimulationResult]:
     for scenario in ("paper_scenario_1", "paper_scenario_2"):
         for plant in ("physical", "paper"):
             runs[f"{scenario}/coupled/{plant}"] = simulate(
-                load_scenario(scenario).with_overrides(plant=plant)
+                load_scenario(scenario).with_overrides(plant=plant, law="coupled")
             )
     for plant in ("physical", "paper"):
         runs[f"paper_scenario_1/paper/{plant}"] = simulate(
@@ -175,7 +175,7 @@ def render(figures_dir: Path | None = None, figures_link: str = "docs/figures") 
 
     runs = _runs()
     lines += [
-        "### 4. What the default (coupled) law achieves",
+        "### 4. What the coupled law achieves",
         "",
         "Coupled sliding surface s = c1 (x - x_r) + c2 (x' - x_r') + c3 (psi - psi_ref) + psi'",
         "(c1..c3 from poles -6, -7, -8 1/s of the sliding dynamics), the paper's k, eps, beta,",

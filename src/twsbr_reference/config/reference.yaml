@@ -8,6 +8,7 @@
     # control:
       # model: physical                      # paper | physical; unset: the scenario's value
       # psi_reference: exact                 # exact | paper; unset: the scenario's value
+      # expected_delay: 0.0                  # [s] [0, 0.25]; unset: the scenario's value
     # reference:
       # alpha_limit: 0.6                     # [rad] (0, 1.5708]; unset: the scenario's value
     diagnostics_period: 1.0                  # [s] [0, 3600]

@@ -5,7 +5,9 @@ each, publishes ``reference`` (trajectory_msgs/JointTrajectory, joint_names [x, 
 one point: positions / velocities / accelerations = (x_r [m], psi_ref [rad], delta_r [rad])
 and their first and second time derivatives, time_from_start 0), stamped with the estimate's
 stamp t_k. x_r and delta_r follow the scenario's trapezoidal moves; psi_ref is the
-equilibrium pitch for alpha-hat (``exact``) or eq. (18) (``paper``).
+equilibrium pitch for alpha-hat (``exact``) or eq. (18) (``paper``). With
+``control.expected_delay`` d_e the references are those of t_k + d_e, when the command of
+t_k acts.
 
 Safety: ``estimated_slope`` is validated (name, length, NaN/Inf, |alpha| <= pi/2, stamps
 that go backwards or jump far ahead); a rejected message is counted by reason and warned
@@ -38,7 +40,7 @@ from twsbr_core.timebase import time_from_ns
 #: The tunables this node uses (twsbr_core.tunables): its ROS parameters.
 PARAMETERS = (
     'scenario', 'control.model', 'control.psi_reference', 'reference.alpha_limit',
-    'diagnostics_period', 'clock_from_stamps',
+    'diagnostics_period', 'clock_from_stamps', 'control.expected_delay',
 )
 
 

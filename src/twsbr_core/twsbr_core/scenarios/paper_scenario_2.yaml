@@ -9,7 +9,7 @@ initial_state: [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]
 plant: {model: physical, step: 5.0e-4}
 control:
   model: physical
-  law: coupled
+  law: robust
   k: 16.0
   epsilon: 0.1
   beta: 10.0
