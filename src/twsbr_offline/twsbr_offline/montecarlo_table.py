@@ -2,7 +2,7 @@
 
 ``twsbr-montecarlo-table [--readme README.md] [--out DIR]`` runs one seeded Monte Carlo set
 (:data:`SCENARIO`, :data:`N` runs, :data:`SEED`, :data:`DURATION` s, the default ``--vary``
-set of :mod:`twsbr_offline.montecarlo`) once per law (coupled, paper, lqr), and, with
+set of :mod:`twsbr_offline.montecarlo`) once per law (robust, coupled, paper, lqr), and, with
 ``--readme``, rewrites the text between ``<!-- montecarlo:begin -->`` and
 ``<!-- montecarlo:end -->``. With ``--out`` it also writes each law's ``runs.csv`` and
 ``summary.json`` to ``DIR/<law>/``.
@@ -48,9 +48,10 @@ N = 500
 SEED = 7
 DURATION = 60.0
 #: The rows: a law, or ("+y0") a law whose observer starts at rest at the first measurement.
-LAWS = ("coupled", "paper", "lqr", "coupled+y0")
+LAWS = ("robust", "coupled", "paper", "lqr", "coupled+y0")
 LAW_TITLES = {
-    "coupled": "coupled SMC + observer (7) (default)",
+    "robust": "robust coupled SMC + observer (7) (default)",
+    "coupled": "coupled SMC + observer (7)",
     "paper": "paper law (21)+(45) + observer (7)",
     "lqr": "LQR + Luenberger observer (baseline)",
     "coupled+y0": "coupled SMC + observer (7) started at rest at the first measurement",
