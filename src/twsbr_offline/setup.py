@@ -39,6 +39,7 @@ setup(
             "twsbr-paper-check = twsbr_offline.paper_check:main",
             "twsbr-montecarlo = twsbr_offline.montecarlo:main",
             "twsbr-montecarlo-table = twsbr_offline.montecarlo_table:main",
+            "twsbr-envelope = twsbr_offline.envelope:main",
         ],
     },
 )

@@ -1,0 +1,420 @@
+"""The robustness envelope (issue 11): a fixed grid of real-robot conditions, any law.
+
+``twsbr-envelope --law robust|coupled|lqr|paper [--grid quick|full] --out DIR`` runs every cell
+of the grid on the batch engine (:func:`twsbr_offline.batch.simulate_batch`, the loop the ROS
+nodes run) and writes, all or nothing, ``DIR/summary.json`` (``law``, ``grid``, ``cells``: each
+cell's coordinates, ``success``, ``fell``, ``x_max_abs_error_m``; ``success_count``,
+``cell_count``) and ``DIR/heatmap.png`` (successes per initial lean x torque limit, one panel
+per delay). ``--readme README.md`` runs every law and rewrites the block between
+``<!-- envelope:begin -->`` and ``<!-- envelope:end -->``.
+
+A cell (:class:`Cell`, :func:`cell_scenario`): the robot starts at rest leaning psi0 [rad]
+(x = 0, all rates 0) and holds x_r = 0, delta_r = 0 for :data:`DURATION` s at 200 Hz (plant
+RK4 at 0.5 ms, physical model). The motors give at most U [N m] per wheel and the controller
+is told U (``control.torque_limit`` = ``actuator.torque_limit``); a command acts ``delay`` [s]
+after its sample (``actuator.delay``; the controller is not told: ``control.expected_delay``
+0). The true body mass M_p and pitch inertia J_p are Table 1's times ``mass`` (the controller
+and observer keep Table 1). The slope is 0 until :data:`SLOPE_TIME`, then ramps over
+:data:`SLOPE_RAMP` s to the final ``slope`` [rad]. ``noise``: an IMU-like pitch noise of
+:data:`PITCH_NOISE_STD` rad std per sample (``sensors.pitch_noise_std``; x from encoder angle +
+pitch, as the ros2_control adapter builds it), seeded by the cell's coordinates, the same
+draws for every law. Observers start at rest at the first measurement (the defaults).
+Success: no fall (|psi| <= 1 rad) and max |x - x_r| < :data:`X_BOUND` m after
+:data:`SETTLE_TIME` s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import sys
+import time as wallclock
+import zlib
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twsbr_core.control import ControllerConfig
+from twsbr_core.devices import ActuatorConfig, SensorConfig
+from twsbr_core.kernels import FALL_PITCH
+from twsbr_core.plant import SlopeChange, SlopeProfile
+from twsbr_core.scenario import Scenario
+
+from . import physical_limit
+from .batch import simulate_batch
+from .paper_check import replace_section
+from .simulation import SimulationResult
+
+BEGIN, END = "<!-- envelope:begin -->", "<!-- envelope:end -->"
+
+#: Simulated time [s], control rate [Hz] and plant step [s] of every cell.
+DURATION = 10.0
+RATE = 200.0
+PLANT_STEP = 5e-4
+#: The slope ramps from 0 to the cell's final value over [SLOPE_TIME, SLOPE_TIME + SLOPE_RAMP] s.
+SLOPE_TIME, SLOPE_RAMP = 5.0, 1.0
+#: IMU pitch noise std [rad] of a noisy cell.
+PITCH_NOISE_STD = 1e-3
+#: Success: no fall and max |x - x_r| < X_BOUND [m] over the samples after SETTLE_TIME [s].
+SETTLE_TIME, X_BOUND = 3.0, 0.1
+
+#: The grid axes, in :class:`Cell` order: initial lean [rad], per-wheel torque limit [N m],
+#: actuator delay [s], factor on M_p and J_p, final slope [rad], IMU noise (0/1).
+AXES = ("psi0", "torque_limit", "delay", "mass", "slope", "noise")
+GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
+    # Issue 11's grid: 9 x 4 x 4 x 3 x 3 x 2 = 2592 cells.
+    "full": {
+        "psi0": (0.0, 0.1, -0.1, 0.2, -0.2, 0.3, -0.3, 0.4, -0.4),
+        "torque_limit": (10.0, 20.0, 50.0, 100.0),
+        "delay": (0.0, 0.005, 0.010, 0.015),
+        "mass": (0.8, 1.0, 1.2),
+        "slope": (-0.2, 0.0, 0.2),
+        "noise": (0, 1),
+    },
+    # Its hard corners (120 cells): small and large limits, no and the longest delay, light
+    # and heavy bodies, steep slopes both ways, noise.
+    "quick": {
+        "psi0": (0.0, 0.2, -0.3, 0.4, -0.4),
+        "torque_limit": (10.0, 20.0, 100.0),
+        "delay": (0.0, 0.015),
+        "mass": (0.8, 1.2),
+        "slope": (-0.2, 0.2),
+        "noise": (1,),
+    },
+}
+#: The laws the envelope runs (the batch engine's), and their titles in the README.
+LAWS = ("robust", "coupled", "lqr", "paper")
+LAW_TITLES = {
+    "robust": "robust coupled SMC + observer (7) (default)",
+    "coupled": "coupled SMC + observer (7)",
+    "lqr": "LQR + Luenberger observer (baseline)",
+    "paper": "paper law (21)+(45) + observer (7)",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """One envelope condition (units: see :data:`AXES`)."""
+
+    psi0: float
+    torque_limit: float
+    delay: float
+    mass: float
+    slope: float
+    noise: int
+
+    def coordinates(self) -> dict[str, Any]:
+        """The cell's coordinates as summary.json writes them (SI units in the names)."""
+        return {
+            "psi0_rad": self.psi0,
+            "torque_limit_Nm": self.torque_limit,
+            "delay_s": self.delay,
+            "mass_factor": self.mass,
+            "slope_rad": self.slope,
+            "noise": bool(self.noise),
+        }
+
+    def seed(self) -> int:
+        """Noise seed from the coordinates: the same draws for every law and every grid."""
+        return zlib.crc32(repr(dataclasses.astuple(self)).encode())
+
+
+def grid_cells(name: str) -> list[Cell]:
+    """Every cell of grid ``name`` (:data:`GRIDS`), in axis order."""
+    axes = GRIDS[name]
+    return [Cell(*values) for values in itertools.product(*(axes[a] for a in AXES))]
+
+
+def cell_scenario(cell: Cell, law: str) -> Scenario:
+    """The closed loop of ``cell`` under ``law`` (see the module docstring)."""
+    return Scenario(
+        name=f"envelope/{law}",
+        duration=DURATION,
+        initial_state=(0.0, cell.psi0, 0.0, 0.0, 0.0, 0.0),
+        plant_step=PLANT_STEP,
+        mismatch={"M_p": cell.mass, "J_p": cell.mass} if cell.mass != 1.0 else {},
+        control_rate=RATE,
+        controller=ControllerConfig(law=law, torque_limit=cell.torque_limit),
+        slope=SlopeProfile(0.0, (SlopeChange(SLOPE_TIME, cell.slope, SLOPE_RAMP),)),
+        noise_seed=cell.seed(),
+        actuator=ActuatorConfig(delay=cell.delay),
+        sensors=SensorConfig(pitch_noise_std=PITCH_NOISE_STD if cell.noise else 0.0),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """A cell's verdict: ``fell``, max |x - x_r| [m] after SETTLE_TIME (None: fell), success."""
+
+    cell: Cell
+    fell: bool
+    x_max_abs_error_m: float | None
+
+    @property
+    def success(self) -> bool:
+        return not self.fell and self.x_max_abs_error_m is not None and (
+            self.x_max_abs_error_m < X_BOUND
+        )
+
+
+def judge(cell: Cell, result: SimulationResult) -> Outcome:
+    """The success rule on one run."""
+    if result.fell:
+        return Outcome(cell, True, None)
+    late = result.column("t") > SETTLE_TIME
+    error = np.abs(result.column("x")[late] - result.column("x_r")[late])
+    return Outcome(cell, False, float(error.max()))
+
+
+def run_envelope(law: str, cells: Sequence[Cell], chunk_size: int = 64) -> list[Outcome]:
+    """Every cell under ``law`` on the batch engine, in order."""
+    scenarios = [cell_scenario(c, law) for c in cells]
+    return [judge(c, r) for c, r in zip(cells, simulate_batch(scenarios, chunk_size=chunk_size))]
+
+
+def summary(law: str, grid: str, outcomes: Sequence[Outcome]) -> dict[str, Any]:
+    """What summary.json holds."""
+    cells = [
+        {
+            **o.cell.coordinates(),
+            "success": o.success,
+            "fell": o.fell,
+            "x_max_abs_error_m": o.x_max_abs_error_m,
+        }
+        for o in outcomes
+    ]
+    return {
+        "law": law,
+        "grid": grid,
+        "cells": cells,
+        "success_count": sum(o.success for o in outcomes),
+        "cell_count": len(outcomes),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The README block.
+def dominance_failures(
+    law: Sequence[Outcome], others: Iterable[Sequence[Outcome]]
+) -> list[Outcome]:
+    """Cells where some law of ``others`` succeeds and ``law`` does not (same cell order)."""
+    others = [list(o) for o in others]
+    return [
+        mine
+        for i, mine in enumerate(law)
+        if not mine.success and any(other[i].success for other in others)
+    ]
+
+
+def table_lines(results: Mapping[str, Sequence[Outcome]]) -> list[str]:
+    """One row per law: successes, falls, x misses, and cells where LQR succeeds and it fails."""
+    lines = [
+        "| law | success | fell | x miss (no fall) | fails where LQR succeeds |",
+        "|---|---|---|---|---|",
+    ]
+    for law, outcomes in results.items():
+        n = len(outcomes)
+        ok = sum(o.success for o in outcomes)
+        fell = sum(o.fell for o in outcomes)
+        below = len(dominance_failures(outcomes, [results["lqr"]])) if "lqr" in results else "-"
+        lines.append(
+            f"| {LAW_TITLES[law]} | {ok}/{n} ({100 * ok / n:.0f} %) | {fell} | "
+            f"{n - ok - fell} | {below} |"
+        )
+    return lines
+
+
+def grid_description(name: str) -> str:
+    """The grid's axes in words, from :data:`GRIDS`."""
+    axes = GRIDS[name]
+
+    def values(axis: str, scale: float = 1.0) -> str:
+        return ", ".join(f"{v * scale:g}" for v in axes[axis])
+
+    noise = {0: "none", 1: f"IMU pitch {PITCH_NOISE_STD:g} rad std"}
+    return (
+        f"initial lean {{{values('psi0')}}} rad x per-wheel limit {{{values('torque_limit')}}} "
+        f"N m x delay {{{values('delay', 1e3)}}} ms x M_p, J_p factor {{{values('mass')}}} x "
+        f"final slope {{{values('slope')}}} rad x noise "
+        f"{{{', '.join(noise[int(v)] for v in axes['noise'])}}} = {len(grid_cells(name))} cells"
+    )
+
+
+def largest_lean(outcomes: Sequence[Outcome], torque_limit: float, delay: float) -> float | None:
+    """The largest |psi0| [rad] of the grid such that every cell of the nominal body on flat
+    ground with that torque limit and delay and a lean no larger succeeds (both signs, with
+    and without noise; None: not even upright)."""
+    cells = [
+        o for o in outcomes
+        if o.cell.torque_limit == torque_limit and o.cell.delay == delay
+        and o.cell.mass == 1.0 and o.cell.slope == 0.0
+    ]  # fmt: skip
+    best = None
+    for lean in sorted({abs(o.cell.psi0) for o in cells}):
+        if not all(o.success for o in cells if abs(o.cell.psi0) <= lean):
+            break
+        best = lean
+    return best
+
+
+def limit_prefix(torque_limit: float, delay: float) -> str:
+    """A row's start in the limit table: U, delay and the physical bounds (nonlinear, linear)."""
+    balance = physical_limit.balance_limit(torque_limit, delay)
+    bound = f"{balance:.3f}" if balance < FALL_PITCH else f">= {FALL_PITCH:g} (fall threshold)"
+    linear = physical_limit.linear_limit(torque_limit, delay)
+    return f"| {torque_limit:g} | {delay * 1e3:g} | {bound} | {linear:.3f} |"
+
+
+def limit_lines(per_law: Mapping[str, Sequence[Outcome]]) -> list[str]:
+    """Per torque limit and delay of the full grid: the physical limit (nominal body) and how
+    far each law gets (:func:`largest_lean`)."""
+    laws = list(per_law)
+    lines = [
+        "| limit [N m] | delay [ms] | physical limit, nonlinear [rad] | linear bound [rad] | "
+        + " | ".join(laws) + " |",
+        "|---" * (4 + len(laws)) + "|",
+    ]
+    axes = GRIDS["full"]
+    for torque_limit, delay in itertools.product(axes["torque_limit"], axes["delay"]):
+        leans = [largest_lean(per_law[law], torque_limit, delay) for law in laws]
+        lines.append(
+            limit_prefix(torque_limit, delay) + " "
+            + " | ".join("-" if v is None else f"{v:g}" for v in leans) + " |"
+        )
+    return lines
+
+
+def grid_section(grid: str, per_law: Mapping[str, Sequence[Outcome]]) -> list[str]:
+    """The README lines of one grid: what it is, then :func:`table_lines`."""
+    return [f"{grid.capitalize()} grid: {grid_description(grid)}.", "", *table_lines(per_law)]
+
+
+def render(
+    results: Mapping[str, Mapping[str, Sequence[Outcome]]], figures: Sequence[str] = ()
+) -> str:
+    """The README block from ``results[grid][law]`` (and links to ``figures``)."""
+    lines = [BEGIN, "", "_Generated by `twsbr-envelope --readme README.md`; every number below "
+             "is computed._", ""]  # fmt: skip
+    for grid, per_law in results.items():
+        lines += [*grid_section(grid, per_law), ""]
+    if "full" in results:
+        lines += [
+            "How close each law comes to the physical limit: the largest initial lean of the "
+            "full grid up to which every cell of the nominal body on flat ground with that "
+            f"torque limit and delay succeeds (both signs, with and without noise; "
+            f"{max(GRIDS['full']['psi0']):g} is the grid's largest), beside the largest lean "
+            "at rest that any torque within the limit recovers after the delay (nominal body, "
+            "flat; "
+            "`twsbr_offline.physical_limit`: bang-bang bisection on eq. (1)'s pitch row, and "
+            "the upright linearization's bound |b2| U / a2 exp(-sqrt(a2) delay)):",
+            "",
+            *limit_lines(results["full"]),
+            "",
+        ]
+    lines += [f"![{Path(f).name}]({f})" for f in figures]
+    if figures:
+        lines.append("")
+    lines += [
+        f"Every cell: {DURATION:g} s at {RATE:g} Hz from rest at the initial lean, x_r = 0; "
+        f"the slope ramps from 0 at {SLOPE_TIME:g} s over {SLOPE_RAMP:g} s; the controller is "
+        "told the torque limit, not the delay; observers start at rest at the first "
+        f"measurement. Success: no fall and max \\|x - x_r\\| < {X_BOUND:g} m after "
+        f"{SETTLE_TIME:g} s.",
+        "",
+        END,
+    ]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# Figures.
+def heatmap(outcomes: Sequence[Outcome], law: str, path: Path) -> None:
+    """Successes per (initial lean, torque limit), one panel per delay, out of the cells that
+    share those three coordinates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    leans = sorted({o.cell.psi0 for o in outcomes})
+    limits = sorted({o.cell.torque_limit for o in outcomes})
+    delays = sorted({o.cell.delay for o in outcomes})
+    fig, axes = plt.subplots(1, len(delays), figsize=(3.2 * len(delays), 3.4), dpi=100,
+                             sharey=True, squeeze=False)  # fmt: skip
+    for ax, delay in zip(axes[0], delays):
+        ok = np.zeros((len(leans), len(limits)))
+        total = np.zeros_like(ok)
+        for o in outcomes:
+            if o.cell.delay == delay:
+                i, j = leans.index(o.cell.psi0), limits.index(o.cell.torque_limit)
+                total[i, j] += 1
+                ok[i, j] += o.success
+        image = ax.imshow(ok / np.maximum(total, 1), vmin=0, vmax=1, cmap="RdYlGn",
+                          origin="lower", aspect="auto")  # fmt: skip
+        for i, j in itertools.product(range(len(leans)), range(len(limits))):
+            ax.text(j, i, f"{ok[i, j]:.0f}/{total[i, j]:.0f}", ha="center", va="center",
+                    fontsize=6)  # fmt: skip
+        ax.set_xticks(range(len(limits)), [f"{v:g}" for v in limits])
+        ax.set_yticks(range(len(leans)), [f"{v:+.1f}" for v in leans])
+        ax.set(title=f"delay {delay * 1e3:g} ms", xlabel="torque limit [N m]")
+    axes[0, 0].set_ylabel("initial lean [rad]")
+    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="success fraction")
+    ok_total = sum(o.success for o in outcomes)
+    fig.suptitle(f"{LAW_TITLES[law]}: {ok_total}/{len(outcomes)} cells", fontsize=9)
+    fig.subplots_adjust(bottom=0.2, top=0.84, left=0.08, right=0.78)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``twsbr-envelope``."""
+    parser = argparse.ArgumentParser(prog="twsbr-envelope", description=__doc__.split("\n")[0])
+    parser.add_argument("--law", choices=LAWS, default="robust", help="the law (default robust)")
+    parser.add_argument("--grid", choices=tuple(GRIDS), default="full", help="default full")
+    parser.add_argument("--out", type=Path, help="write DIR/summary.json and DIR/heatmap.png")
+    parser.add_argument("--no-figures", action="store_true", help="no heatmap.png")
+    parser.add_argument("--readme", type=Path,
+                        help="run every law on the full and quick grids and rewrite this "
+                        "README's generated block")  # fmt: skip
+    parser.add_argument("--figures", type=Path, default=Path("docs/figures"),
+                        help="with --readme: the full grid's heat maps go here, "
+                        "envelope_<law>.png (default docs/figures)")  # fmt: skip
+    args = parser.parse_args(argv)
+    if args.out is None and args.readme is None:
+        parser.error("give --out DIR (one law) or --readme README.md (every law)")
+    start = wallclock.perf_counter()
+    if args.readme is not None:
+        results = {
+            grid: {law: run_envelope(law, grid_cells(grid)) for law in LAWS}
+            for grid in ("full", "quick")
+        }
+        args.figures.mkdir(parents=True, exist_ok=True)
+        figures = []
+        for law, outcomes in results["full"].items():
+            heatmap(outcomes, law, args.figures / f"envelope_{law}.png")
+            figures.append(f"{args.figures}/envelope_{law}.png")
+        text = args.readme.read_text(encoding="utf-8")
+        args.readme.write_text(replace_section(text, render(results, figures), BEGIN, END),
+                               encoding="utf-8")  # fmt: skip
+    if args.out is not None:
+        from .io import atomic_output_dir, write_json_atomic
+
+        outcomes = run_envelope(args.law, grid_cells(args.grid))
+        with atomic_output_dir(args.out) as tmp:
+            write_json_atomic(tmp / "summary.json", summary(args.law, args.grid, outcomes))
+            if not args.no_figures:
+                heatmap(outcomes, args.law, tmp / "heatmap.png")
+        ok = sum(o.success for o in outcomes)
+        print(f"twsbr-envelope: {args.law}, {args.grid} grid: {ok}/{len(outcomes)} cells "
+              "succeed", file=sys.stderr)  # fmt: skip
+    wall = wallclock.perf_counter() - start
+    print(f"twsbr-envelope: {wall:.0f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
