@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -68,4 +69,33 @@ def test_lqr_baseline_runs_in_the_graph_like_offline(
     )
     assert np.all(graph['alpha_hat'] == 0.0)  # the baseline has no slope estimate
     for name in ('x', 'psi', 'x_hat', 'psi_dot_hat', 'c_psi', 'c_delta'):
+        np.testing.assert_allclose(graph[name], offline.column(name), rtol=0, atol=1e-6)
+
+
+@pytest.mark.ros
+def test_an_expected_delay_runs_in_the_graph_like_offline(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """``control.expected_delay``: the observer node's command queue (by the control_effort
+    stamps), the reference node's lead and the controller's prediction over its own commands
+    give the offline numbers, with an actuator delay of 1.5 periods in the simulator."""
+    out = tmp_path / 'delay'
+    cmd = [
+        sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
+        '--mode', 'lockstep', '--duration', '3', '--actuator-delay', '0.0075',
+        '--control-expected-delay', '0.0075', '--timeout', '60', '--no-figures',
+        '--out', str(out),
+    ]
+    proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
+    base = load_scenario('paper_scenario_1').with_overrides(duration=3.0)
+    scenario = dataclasses.replace(
+        base,
+        controller=dataclasses.replace(base.controller, expected_delay=0.0075),
+        actuator=dataclasses.replace(base.actuator, delay=0.0075),
+    )
+    offline = simulate(scenario)
+    assert len(graph) == len(offline.data)
+    for name in ('x', 'psi', 'x_hat', 'psi_dot_hat', 'alpha_hat', 'x_r', 'c_psi', 'c_delta'):
         np.testing.assert_allclose(graph[name], offline.column(name), rtol=0, atol=1e-6)

@@ -76,6 +76,7 @@ def test_the_gain_floor_keeps_the_torque_restoring_at_large_lean():
     """The coupled input gain c2 g11 + g21 crosses zero near 0.69 rad: the coupled law then
     pushes the robot over; the robust law's torque keeps the sign it has at small lean."""
     small = ROBUST.request((0.0, 0.05, 0.0, 0.0, 0.0, 0.0), 0.0, REST)[0]
+    assert COUPLED.request((0.0, 0.6, 0.0, 0.0, 0.0, 0.0), 0.0, REST)[0] * small > 0
     for psi in (0.75, 0.9):
         state = (0.0, psi, 0.0, 0.0, 0.0, 0.0)
         assert ROBUST.request(state, 0.0, REST)[0] * small > 0
