@@ -15,8 +15,9 @@ from twsbr_core.control import ControllerConfig, SlidingModeController, lean_per
 from twsbr_core.devices import ActuatorConfig
 from twsbr_core.loop import ClosedLoop
 from twsbr_core.models import PhysicalModel
+from twsbr_core.params import ConfigError
 from twsbr_core.reference import ReferenceSample
-from twsbr_core.scenario import load_scenario
+from twsbr_core.scenario import load_scenario, scenario_from_mapping
 from twsbr_offline.metrics import result_metrics
 from twsbr_offline.simulation import simulate
 
@@ -165,3 +166,16 @@ def test_the_prediction_uses_the_commands_in_flight():
     # predicted to lean further and the law pushes harder than on the estimate itself.
     unpredicted = _law("robust").compute(state, 0.0, ReferenceSample.at_rest(0.0))
     assert first.c_psi > unpredicted.c_psi > 0
+
+
+@pytest.mark.parametrize(
+    ("control", "named"),
+    [({"allocation": "both"}, "control.allocation"),
+     ({"expected_delay": -0.1}, "control.expected_delay"),
+     ({"expected_delay": 0.5}, "control.expected_delay"),
+     ({"lean_fraction": float("inf")}, "control.lean_fraction"),
+     ({"gain_floor": 1.0}, "control.gain_floor")],
+)  # fmt: skip
+def test_a_bad_robust_key_in_a_scenario_is_named(control, named):
+    with pytest.raises(ConfigError, match=named.replace(".", r"\.")):
+        scenario_from_mapping({"name": "t", "duration": 1.0, "control": control})

@@ -131,3 +131,17 @@ def test_largest_lean_needs_every_smaller_lean_to_succeed():
     assert envelope.largest_lean([*cells, heavy], 10.0, 0.0) == 0.1  # the nominal body only
     assert envelope.largest_lean(cells[:2], 10.0, 0.0) == 0.1
     assert envelope.largest_lean([outcome(0.0, False)], 10.0, 0.0) is None
+
+
+def test_told_an_expected_delay_the_default_still_dominates_up_to_twice_that(quick):
+    """Issue 11 item 4: configured with d_e = 7.5 ms (1.5 periods), the quick grid's true
+    delays 0 and 15 ms (= 2 d_e): no cell where LQR succeeds and the default fails."""
+    told = envelope.run_envelope("robust", envelope.grid_cells("quick"), expected_delay=0.0075)
+    assert envelope.dominance_failures(told, [quick["lqr"]]) == []
+    assert sum(o.success for o in told) == len(told)
+
+
+def test_the_cli_checks_the_expected_delay(capsys):
+    with pytest.raises(SystemExit) as exc:
+        envelope.main(["--expected-delay", "-1", "--out", "unused"])
+    assert exc.value.code == 2 and "control.expected_delay" in capsys.readouterr().err

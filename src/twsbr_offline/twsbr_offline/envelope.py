@@ -128,8 +128,9 @@ def grid_cells(name: str) -> list[Cell]:
     return [Cell(*values) for values in itertools.product(*(axes[a] for a in AXES))]
 
 
-def cell_scenario(cell: Cell, law: str) -> Scenario:
-    """The closed loop of ``cell`` under ``law`` (see the module docstring)."""
+def cell_scenario(cell: Cell, law: str, expected_delay: float = 0.0) -> Scenario:
+    """The closed loop of ``cell`` under ``law`` (see the module docstring), the controller
+    and observer told ``expected_delay`` [s] (``control.expected_delay``; not the cell's)."""
     return Scenario(
         name=f"envelope/{law}",
         duration=DURATION,
@@ -137,7 +138,9 @@ def cell_scenario(cell: Cell, law: str) -> Scenario:
         plant_step=PLANT_STEP,
         mismatch={"M_p": cell.mass, "J_p": cell.mass} if cell.mass != 1.0 else {},
         control_rate=RATE,
-        controller=ControllerConfig(law=law, torque_limit=cell.torque_limit),
+        controller=ControllerConfig(
+            law=law, torque_limit=cell.torque_limit, expected_delay=expected_delay
+        ),
         slope=SlopeProfile(0.0, (SlopeChange(SLOPE_TIME, cell.slope, SLOPE_RAMP),)),
         noise_seed=cell.seed(),
         actuator=ActuatorConfig(delay=cell.delay),
@@ -169,9 +172,11 @@ def judge(cell: Cell, result: SimulationResult) -> Outcome:
     return Outcome(cell, False, float(error.max()))
 
 
-def run_envelope(law: str, cells: Sequence[Cell], chunk_size: int = 64) -> list[Outcome]:
-    """Every cell under ``law`` on the batch engine, in order."""
-    scenarios = [cell_scenario(c, law) for c in cells]
+def run_envelope(
+    law: str, cells: Sequence[Cell], expected_delay: float = 0.0, chunk_size: int = 64
+) -> list[Outcome]:
+    """Every cell under ``law`` (told ``expected_delay`` [s]) on the batch engine, in order."""
+    scenarios = [cell_scenario(c, law, expected_delay) for c in cells]
     return [judge(c, r) for c, r in zip(cells, simulate_batch(scenarios, chunk_size=chunk_size))]
 
 
@@ -370,6 +375,16 @@ def heatmap(outcomes: Sequence[Outcome], law: str, path: Path) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+def _delay(text: str) -> float:
+    """--expected-delay's value, checked by its tunable (a clear error, exit 2)."""
+    from twsbr_core.tunables import tunable
+
+    try:
+        return float(tunable("control.expected_delay").parse(float(text)))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-envelope``."""
     parser = argparse.ArgumentParser(prog="twsbr-envelope", description=__doc__.split("\n")[0])
@@ -377,6 +392,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--grid", choices=tuple(GRIDS), default="full", help="default full")
     parser.add_argument("--out", type=Path, help="write DIR/summary.json and DIR/heatmap.png")
     parser.add_argument("--no-figures", action="store_true", help="no heatmap.png")
+    parser.add_argument("--expected-delay", type=_delay, default=0.0,
+                        help="with --out: the loop delay [s] the controller and observer "
+                        "assume (control.expected_delay; default 0: not told)")  # fmt: skip
     parser.add_argument("--readme", type=Path,
                         help="run every law on the full and quick grids and rewrite this "
                         "README's generated block")  # fmt: skip
@@ -403,7 +421,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.out is not None:
         from .io import atomic_output_dir, write_json_atomic
 
-        outcomes = run_envelope(args.law, grid_cells(args.grid))
+        outcomes = run_envelope(args.law, grid_cells(args.grid), args.expected_delay)
         with atomic_output_dir(args.out) as tmp:
             write_json_atomic(tmp / "summary.json", summary(args.law, args.grid, outcomes))
             if not args.no_figures:
