@@ -316,6 +316,74 @@ def disturbance_at(terms: Any, time: float) -> tuple[float, float, float]:
 
 
 # --------------------------------------------------------------------------------------------
+# Commands in flight (commands.COMMAND_QUEUE): a ring of commands stamped in integer ns.
+#: Instants closer than this [s] are one instant (every stamp is a whole nanosecond).
+SNAP = 0.5e-9
+
+
+@jit
+def queue_push(
+    queue: Any, stamp_ns: int, c_psi: float, c_delta: float, c_left: float, c_right: float
+) -> bool:
+    """Append a command [N m] stamped ``stamp_ns``; False (and nothing kept) when the stamp
+    is not after the newest one's (a repeat)."""
+    queue = fields(queue)
+    stamps = queue["stamp_ns"]
+    capacity = stamps.shape[0]
+    n = queue["pushed"]
+    if n > 0 and stamp_ns <= stamps[(n - 1) % capacity]:
+        return False
+    slot = n % capacity
+    stamps[slot] = stamp_ns
+    queue["c_psi"][slot] = c_psi
+    queue["c_delta"][slot] = c_delta
+    queue["c_left"][slot] = c_left
+    queue["c_right"][slot] = c_right
+    queue["pushed"] = n + 1
+    return True
+
+
+@jit
+def command_pieces(queue: Any, delay_ns: int, t0: float, duration: float, out: np.ndarray) -> int:
+    """Split [t0, t0 + duration] [s] where the acting command changes; the number of pieces.
+
+    Command j (stamp t_j) acts on [t_j + delay, t_{j+1} + delay); row i of ``out`` (at least
+    the queue's capacity + 1 rows of 3) gets (start [s], length [s], slot of the acting
+    command, -1 before the first acts). Instants within :data:`SNAP` of a piece's start or end
+    do not split (a delay of whole periods gives one piece), and a single piece has length
+    ``duration`` exactly. A command older than the ring keeps stands for the ones before it.
+    """
+    queue = fields(queue)
+    stamps = queue["stamp_ns"]
+    capacity = stamps.shape[0]
+    total = queue["pushed"]
+    oldest = max(0, total - capacity)
+    t1 = t0 + duration
+    j = total - 1  # the newest command that acts at t0
+    while j >= oldest and (stamps[j % capacity] + delay_ns) / 1e9 > t0 + SNAP:
+        j -= 1
+    if j < oldest and oldest > 0:
+        j = oldest
+    n = 0
+    start = t0
+    while n < out.shape[0]:
+        end = t1
+        if j + 1 < total:
+            switch = (stamps[(j + 1) % capacity] + delay_ns) / 1e9
+            if switch < t1 - SNAP:
+                end = switch
+        out[n, 0] = start
+        out[n, 1] = duration if (start == t0 and end == t1) else end - start
+        out[n, 2] = j % capacity if j >= 0 else -1
+        n += 1
+        if end == t1:
+            break
+        start = end
+        j += 1
+    return n
+
+
+# --------------------------------------------------------------------------------------------
 # The plant: eq. (1) + d(t), RK4 at a fixed step. ``plant``: plant.PLANT.
 @jit
 def _accelerations(
@@ -334,38 +402,98 @@ def _accelerations(
 
 
 @jit
-def plant_advance(
-    plant: Any,
+def clip(value: float, low: float, high: float) -> float:
+    """``value`` clamped to [low, high]; NaN stays NaN (a broken command must still show)."""
+    if value > high:
+        return high
+    if value < low:
+        return low
+    return value
+
+
+@jit
+def motor_torque(
+    command: float, motor_speed: float, torque_limit: float, no_load_speed: float
+) -> float:
+    """Torque [N m] of one wheel motor asked for ``command`` [N m] at ``motor_speed`` [rad/s]
+    (the wheel relative to the body, forward > 0): a linear torque-speed curve.
+
+    In the direction the wheel turns the motor gives at most
+    ``torque_limit (1 - |speed| / no_load_speed)``, none from the no-load speed on; against
+    it (braking) the whole ``torque_limit``. ``no_load_speed`` 0: no curve.
+    """
+    if no_load_speed <= 0.0:
+        return command
+    fraction = motor_speed / no_load_speed
+    upper = torque_limit * min(1.0, max(0.0, 1.0 - fraction))
+    lower = -torque_limit * min(1.0, max(0.0, 1.0 + fraction))
+    return clip(command, lower, upper)
+
+
+@jit
+def _stage_torques(
+    actuator: Any, left: float, right: float, v: float, w: float, r: float
+) -> tuple[float, float]:
+    """(C_psi, C_delta) the motors give at one RK4 stage for motor torques (left, right):
+    the torque-speed curve at the stage's wheel speeds (x'/R -+ delta' D/(2R) - psi')."""
+    no_load = actuator["no_load_speed"]
+    if no_load > 0.0:
+        limit, radius = actuator["torque_limit"], actuator["wheel_radius"]
+        spin = r * actuator["half_track"]
+        left = motor_torque(left, (v - spin) / radius - w, limit, no_load)
+        right = motor_torque(right, (v + spin) / radius - w, limit, no_load)
+    return 0.5 * (left + right), 0.5 * (right - left)
+
+
+@jit
+def model_advance(
+    mc: Any,
+    actuator: Any,
     state: np.ndarray,
+    lag: np.ndarray,
     t0: float,
     duration: float,
     c_left: float,
     c_right: float,
+    step: float,
+    slope_initial: float,
     slope_changes: Any,
     disturbance: Any,
 ) -> None:
-    """Integrate eq. (1) in place over ``duration`` [s] from ``t0`` with (C_L, C_R) held.
+    """Integrate eq. (1) in place over ``duration`` [s] from ``t0`` with the wheel torques
+    (C_L, C_R) [N m] commanded (held) and the motors of ``actuator`` (devices.ACTUATOR).
 
-    RK4 with ``ceil(duration / plant["step"])`` equal steps, written out on the six scalars
-    (x1' = x2 makes half of each stage trivial). The wheel torques enter through (C_psi,
-    C_delta) once per interval: an actuator model (a torque lag or a torque-speed curve,
-    see :mod:`twsbr_core.loop`) would evaluate them per step here instead.
+    RK4 with ``ceil(duration / step)`` equal steps, written out on the six scalars
+    (x1' = x2 makes half of each stage trivial). Without motor dynamics (no time constant, no
+    torque-speed curve) the torques enter through (C_psi, C_delta) once per interval. With a
+    time constant T the motor torques ``lag`` (2,) follow tau' = (C - tau) / T, solved exactly
+    (tau = C + (tau_0 - C) exp(-t / T)) at each stage's time, so any T is stable; the
+    torque-speed curve then limits each stage's torque at its wheel speeds. ``lag`` ends as
+    the motor torques at the end (without a time constant: the commanded ones).
     """
-    plant = fields(plant)
     if duration <= 0:
         return
-    mc = plant["model"]
+    tau = actuator["time_constant"]
+    dynamic = tau > 0.0 or actuator["no_load_speed"] > 0.0
     c_psi = 0.5 * (c_left + c_right)  # merge_torques
     c_delta = 0.5 * (c_right - c_left)
-    steps = max(1, math.ceil(duration / plant["step"] - 1e-9))
+    cp1 = cp2 = cp3 = cp4 = c_psi  # per stage: the same unless the motors have dynamics
+    cd1 = cd2 = cd3 = cd4 = c_delta
+    steps = max(1, math.ceil(duration / step - 1e-9))
     h = duration / steps
-    slope_initial = plant["slope_initial"]
     constant = slope_is_constant(slope_changes, t0, t0 + duration)
     a_end = slope_at(slope_initial, slope_changes, t0)
     d_end0, d_end1, d_end2 = disturbance_at(disturbance, t0)
     x, p, q, v, w, r = state[0], state[1], state[2], state[3], state[4], state[5]
     hh = 0.5 * h
     h6 = h / 6.0
+    # Motor torques at the start, the middle and the end of a step.
+    left0 = left1 = left2 = c_left
+    right0 = right1 = right2 = c_right
+    decay_half = math.exp(-hh / tau) if tau > 0.0 else 0.0
+    decay = decay_half * decay_half
+    if tau > 0.0:
+        left0, right0 = lag[0], lag[1]
     for i in range(steps):
         t = t0 + i * h
         a0 = a_end
@@ -379,14 +507,27 @@ def plant_advance(
             a_end = slope_at(slope_initial, slope_changes, t_end)
         dm0, dm1, dm2 = disturbance_at(disturbance, t_mid)
         d_end0, d_end1, d_end2 = disturbance_at(disturbance, t_end)
-        ax1, ap1, aq1 = _accelerations(mc, p, w, a0, c_psi, c_delta, d00, d01, d02)
+        if tau > 0.0:
+            left1 = c_left + (left0 - c_left) * decay_half
+            right1 = c_right + (right0 - c_right) * decay_half
+            left2 = c_left + (left0 - c_left) * decay
+            right2 = c_right + (right0 - c_right) * decay
+        if dynamic:
+            cp1, cd1 = _stage_torques(actuator, left0, right0, v, w, r)
+        ax1, ap1, aq1 = _accelerations(mc, p, w, a0, cp1, cd1, d00, d01, d02)
         v2, w2, r2 = v + hh * ax1, w + hh * ap1, r + hh * aq1
-        ax2, ap2, aq2 = _accelerations(mc, p + hh * w, w2, a_mid, c_psi, c_delta, dm0, dm1, dm2)
+        if dynamic:
+            cp2, cd2 = _stage_torques(actuator, left1, right1, v2, w2, r2)
+        ax2, ap2, aq2 = _accelerations(mc, p + hh * w, w2, a_mid, cp2, cd2, dm0, dm1, dm2)
         v3, w3, r3 = v + hh * ax2, w + hh * ap2, r + hh * aq2
-        ax3, ap3, aq3 = _accelerations(mc, p + hh * w2, w3, a_mid, c_psi, c_delta, dm0, dm1, dm2)
+        if dynamic:
+            cp3, cd3 = _stage_torques(actuator, left1, right1, v3, w3, r3)
+        ax3, ap3, aq3 = _accelerations(mc, p + hh * w2, w3, a_mid, cp3, cd3, dm0, dm1, dm2)
         v4, w4, r4 = v + h * ax3, w + h * ap3, r + h * aq3
+        if dynamic:
+            cp4, cd4 = _stage_torques(actuator, left2, right2, v4, w4, r4)
         ax4, ap4, aq4 = _accelerations(
-            mc, p + h * w3, w4, a_end, c_psi, c_delta, d_end0, d_end1, d_end2
+            mc, p + h * w3, w4, a_end, cp4, cd4, d_end0, d_end1, d_end2
         )
         x += h6 * (v + 2.0 * (v2 + v3) + v4)
         p += h6 * (w + 2.0 * (w2 + w3) + w4)
@@ -394,12 +535,128 @@ def plant_advance(
         v += h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4)
         w += h6 * (ap1 + 2.0 * (ap2 + ap3) + ap4)
         r += h6 * (aq1 + 2.0 * (aq2 + aq3) + aq4)
+        left0, right0 = left2, right2
     state[0] = x
     state[1] = p
     state[2] = q
     state[3] = v
     state[4] = w
     state[5] = r
+    lag[0] = left0
+    lag[1] = right0
+
+
+@jit
+def plant_advance(
+    plant: Any,
+    state: np.ndarray,
+    lag: np.ndarray,
+    t0: float,
+    duration: float,
+    c_left: float,
+    c_right: float,
+    slope_changes: Any,
+    disturbance: Any,
+) -> None:
+    """The true robot over ``duration`` [s] from ``t0`` with (C_L, C_R) [N m] commanded:
+    each wheel clamped to the motors' ``torque_limit``, then :func:`model_advance` on the
+    plant's model, step and slope (``lag``: the motor torques, see there)."""
+    plant = fields(plant)
+    actuator = plant["actuator"]
+    limit = actuator["torque_limit"]
+    model_advance(
+        plant["model"], actuator, state, lag, t0, duration, clip(c_left, -limit, limit),
+        clip(c_right, -limit, limit), plant["step"], plant["slope_initial"], slope_changes,
+        disturbance,
+    )  # fmt: skip
+
+
+@jit
+def actuated_advance(
+    plant: Any,
+    queue: Any,
+    state: np.ndarray,
+    lag: np.ndarray,
+    stamp_ns: int,
+    t0: float,
+    duration: float,
+    c_left: float,
+    c_right: float,
+    slope_changes: Any,
+    disturbance: Any,
+) -> None:
+    """Phase 6: the true robot over [t0, t0 + duration] [s] after the command (C_L, C_R)
+    [N m] computed at ``t0`` (``stamp_ns``), through its actuator (devices.ACTUATOR).
+
+    Without an actuator delay that command acts at once (:func:`plant_advance`). With a delay
+    d it joins ``queue`` (commands.COMMAND_QUEUE, the plant's own) and the interval is
+    integrated piecewise, split where the acting command changes (:func:`command_pieces`):
+    command j acts on [t_j + d, t_{j+1} + d), zero torque before the first acts; each piece
+    is integrated on the plant's fine step, so any d works, not only multiples of the period.
+    """
+    plant = fields(plant)
+    delay_ns = plant["actuator"]["delay_ns"]
+    if delay_ns == 0:
+        plant_advance(plant, state, lag, t0, duration, c_left, c_right, slope_changes,
+                      disturbance)
+        return
+    queue = fields(queue)
+    queue_push(queue, stamp_ns, 0.5 * (c_left + c_right), 0.5 * (c_right - c_left), c_left,
+               c_right)
+    pieces = np.empty((queue["stamp_ns"].shape[0] + 1, 3))
+    for i in range(command_pieces(queue, delay_ns, t0, duration, pieces)):
+        slot = int(pieces[i, 2])
+        left = queue["c_left"][slot] if slot >= 0 else 0.0
+        right = queue["c_right"][slot] if slot >= 0 else 0.0
+        plant_advance(plant, state, lag, pieces[i, 0], pieces[i, 1], left, right,
+                      slope_changes, disturbance)
+
+
+# --------------------------------------------------------------------------------------------
+# Sensors of the true robot (phase 1). ``plant``: plant.PLANT; its ``sensors``: devices.SENSORS.
+@jit
+def measure(
+    plant: Any, state: np.ndarray, noise: np.ndarray, period: float
+) -> tuple[float, float, float]:
+    """Phase 1: the measurement y = (x [m], psi [rad], delta [rad]) of the true ``state``.
+
+    ``noise``: this sample's draws, (x, psi, delta) of the scenario's white noise [SI] and two
+    standard normal draws (IMU pitch noise, sample-time jitter) that the sensors scale.
+    Sample-time jitter: the positions are those at t_k + j, j ~ N(0, std^2) clipped to half
+    a period, to first order in j (the state's rates), still stamped t_k. Without sensor
+    models y is the positions plus the noise. With them, as a real robot's ros2_control
+    adapter builds y (:mod:`twsbr_ros2_control.kinematics`): the IMU pitch is psi + bias +
+    noise; each wheel encoder reads the wheel angle relative to the body, phi -+ delta D /
+    (2 R) - psi with phi = x / R (the true geometry), rounded to its resolution; the rolling
+    angles are encoder + IMU pitch, x = R mean(phi), delta = R (phi_R - phi_L) / D with the
+    nominal geometry the adapter is configured with; the scenario's noise on top.
+    """
+    plant = fields(plant)
+    sensors = plant["sensors"]
+    x, psi, delta = state[0], state[1], state[2]
+    jitter_std = sensors["sample_jitter_std"]
+    if jitter_std > 0.0:
+        half = 0.5 * period
+        jitter = clip(jitter_std * noise[4], -half, half)
+        x, psi, delta = x + jitter * state[3], psi + jitter * state[4], delta + jitter * state[5]
+    if not sensors["enabled"]:
+        return x + noise[0], psi + noise[1], delta + noise[2]
+    pitch = psi + sensors["pitch_bias"] + sensors["pitch_noise_std"] * noise[3]
+    actuator = plant["actuator"]
+    rolling = x / actuator["wheel_radius"]
+    spin = delta * actuator["half_track"] / actuator["wheel_radius"]
+    encoder_left, encoder_right = rolling - spin - psi, rolling + spin - psi
+    resolution = sensors["encoder_step"]
+    if resolution > 0.0:
+        encoder_left = resolution * math.floor(encoder_left / resolution + 0.5)
+        encoder_right = resolution * math.floor(encoder_right / resolution + 0.5)
+    left, right = encoder_left + pitch, encoder_right + pitch
+    radius = sensors["wheel_radius"]
+    return (
+        0.5 * radius * (left + right) + noise[0],
+        pitch + noise[1],
+        radius * (right - left) / sensors["track"] + noise[2],
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -429,7 +686,7 @@ def take_measurement(
         return 0.0, 0, y
     steps = 0
     if interval > 0:
-        steps = max(1, math.ceil(interval / sampling["max_substep"] - 1e-9))
+        steps = substeps(interval, sampling["max_substep"])
     return interval, steps, y_prev
 
 
@@ -443,6 +700,88 @@ def measurement_rates(
         (y[1] - y_prev[1]) / interval,
         (y[2] - y_prev[2]) / interval,
     )
+
+
+@jit
+def substeps(interval: float, max_substep: float) -> int:
+    """RK4 substeps of an observer over ``interval`` [s]: ceil(interval / max_substep)."""
+    return max(1, math.ceil(interval / max_substep - 1e-9))
+
+
+@jit
+def observer_pieces(
+    queue: Any,
+    delay_ns: int,
+    t0: float,
+    interval: float,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    max_substep: float,
+    out: np.ndarray,
+) -> int:
+    """An observer's inputs over [t0, t0 + interval] with the commands of ``queue`` acting
+    ``delay_ns`` after their stamps (the expected delay); the number of pieces.
+
+    Row i of ``out`` (capacity + 1 rows of 10): length [s], RK4 substeps, y at the piece's
+    start and end (3 + 3: y linear between the two samples, as without pieces) and the
+    command (C_psi, C_delta) [N m] acting on it (zero before the first; :func:`command_pieces`).
+    """
+    queue = fields(queue)
+    pieces = np.empty((queue["stamp_ns"].shape[0] + 1, 3))
+    n = command_pieces(queue, delay_ns, t0, interval, pieces)
+    start = 0.0  # fraction of the interval
+    for i in range(n):
+        length = pieces[i, 1]
+        end = 1.0 if i == n - 1 else (pieces[i, 0] + length - t0) / interval
+        slot = int(pieces[i, 2])
+        out[i, 0] = length
+        out[i, 1] = substeps(length, max_substep)
+        for j in range(3):
+            out[i, 2 + j] = y_prev[j] + (y[j] - y_prev[j]) * start
+            out[i, 5 + j] = y[j] if i == n - 1 else y_prev[j] + (y[j] - y_prev[j]) * end
+        out[i, 8] = queue["c_psi"][slot] if slot >= 0 else 0.0
+        out[i, 9] = queue["c_delta"][slot] if slot >= 0 else 0.0
+        start = end
+    return n
+
+
+@jit
+def predict_state(
+    prediction: Any,
+    queue: Any,
+    state: Any,
+    alpha_hat: float,
+    time: float,
+    no_slope: Any,
+    no_disturbance: Any,
+) -> tuple[float, float, float, float, float, float]:
+    """The estimate ``state`` at ``time`` [s] predicted to ``time`` + the expected delay, when
+    the command computed now acts (control.PREDICTION).
+
+    Eq. (1) of the internal model (:func:`model_advance`, RK4 at ``prediction["step"]``, no
+    disturbance, alpha = alpha-hat clamped to the prolongation bound) under the commands in
+    flight: those of ``queue`` (the controller's own, (C_L, C_R)) acting delay after their
+    stamps. ``no_slope``, ``no_disturbance``: empty slope and disturbance tables.
+    """
+    prediction = fields(prediction)
+    queue = fields(queue)
+    delay_ns = prediction["delay_ns"]
+    x = np.empty(6)
+    for i in range(6):
+        x[i] = state[i]
+    torques = np.zeros(2)
+    bound = prediction["alpha_limit"]
+    alpha = clip(alpha_hat, -bound, bound)
+    pieces = np.empty((queue["stamp_ns"].shape[0] + 1, 3))
+    for i in range(command_pieces(queue, delay_ns, time, delay_ns / 1e9, pieces)):
+        slot = int(pieces[i, 2])
+        left = queue["c_left"][slot] if slot >= 0 else 0.0
+        right = queue["c_right"][slot] if slot >= 0 else 0.0
+        model_advance(
+            prediction["model"], prediction["actuator"], x, torques, pieces[i, 0],
+            pieces[i, 1], left, right, prediction["step"], alpha, no_slope, no_disturbance,
+        )  # fmt: skip
+    return x[0], x[1], x[2], x[3], x[4], x[5]
 
 
 # --------------------------------------------------------------------------------------------
@@ -853,8 +1192,11 @@ def psi_reference(ref: Any, alpha_hat: float) -> float:
 def reference_sample(
     ref: Any, x_moves: Any, delta_moves: Any, time: float, alpha_hat: float
 ) -> tuple[tuple[float, float, float], ...]:
-    """((x_r, x_r', x_r''), (psi_ref, 0, 0), (delta_r, delta_r', delta_r'')) at ``time`` [s]."""
+    """((x_r, x_r', x_r''), (psi_ref, 0, 0), (delta_r, delta_r', delta_r'')) for the sample at
+    ``time`` [s]: at ``time + ref["lead"]``, when the command computed now acts (the expected
+    delay; 0: now)."""
     ref = fields(ref)
+    time = time + ref["lead"]
     return (
         profile_sample(ref["x_initial"], x_moves, time),
         (psi_reference(ref, alpha_hat), 0.0, 0.0),
@@ -872,12 +1214,77 @@ def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
 
 
 @jit
+def saturation_or_identity(value: float, bound: float, margin: float) -> tuple[float, float]:
+    """(sigma(value), sigma') of :func:`smooth_saturation` with its knee ``margin`` x
+    ``bound`` wide; the identity (1) when ``bound`` is 0 (that saturation is off)."""
+    if bound <= 0.0:
+        return value, 1.0
+    return smooth_saturation(value, bound, margin * bound)
+
+
+@jit
+def robust_surface(
+    ctrl: Any,
+    e_x: float,
+    e_v: float,
+    e_psi: float,
+    e_w: float,
+    psi_ref: float,
+    alpha: float,
+    f1_error: float,
+    f2_error: float,
+    g11: float,
+    g21: float,
+) -> tuple[float, float, float, float]:
+    """(s, D, den, -rho) of the robust coupled law: C_psi = -(reach(s) + D) / den.
+
+    The coupled surface with its outer loop saturated twice (nested, smooth saturations
+    sigma_B of :func:`saturation_or_identity`)::
+
+        q   = sigma_V((c1/c2) e_x)                 V = speed_max [m/s]
+        rho = sigma_L((c2/c3) (e_v + q))           L = lean bound [rad]
+        s   = e_w + c3 (e_psi + rho)
+
+    identical to the coupled s while both are inside their knees. L = min(lean_max,
+    lean_fraction x lean_per_torque x U_spare), at least 1 mrad: U_spare = U - |f1 / g11| at
+    (psi_ref, 0, alpha) is the torque left per wheel once the slope is held, and
+    lean_per_torque = |b2| / a2 the lean one N m holds at rest (upright linearization); so
+    the robot never leans further than the torque it has can bring back. s' = -reach(s) with
+    s' = f2 + g21 C_psi - psi_ref'' + c3 e_w + rho' (c2 (f1 + g11 C_psi - x_r'') + c1 q' e_v)
+    (the saturations' derivatives in the equivalent control) gives D and den = g21 +
+    rho' c2 g11, kept at least ``gain_floor`` x |g21| with g21's sign: the coupled gain
+    c2 g11 + g21 crosses zero at large lean (0.69 rad for poles -6, -7, -8), where the
+    equivalent control would push the robot over. ``f1_error`` = f1 - x_r'', ``f2_error`` =
+    f2 - psi_ref''.
+    """
+    c1, c2, c3 = ctrl["c1"], ctrl["c2"], ctrl["c3"]
+    lean = 0.0  # off
+    if ctrl["lean_fraction"] > 0.0:
+        f1_rest, _, g11_rest, _, _ = model_terms(ctrl["model"], psi_ref, 0.0, alpha)
+        spare = max(0.0, ctrl["torque_limit"] - abs(f1_rest / g11_rest))
+        held = ctrl["lean_fraction"] * ctrl["lean_per_torque"] * spare
+        lean = max(1e-3, min(ctrl["lean_max"], held))
+    margin = ctrl["saturation_margin"]
+    q, dq = saturation_or_identity((c1 / c2) * e_x, ctrl["speed_max"], margin)
+    rho, drho = saturation_or_identity((c2 / c3) * (e_v + q), lean, margin)
+    s = e_w + c3 * (e_psi + rho)
+    drift = f2_error + c3 * e_w + drho * (c2 * f1_error + c1 * dq * e_v)
+    gain = g21 + drho * c2 * g11
+    if ctrl["gain_floor"] > 0.0:  # 0: no floor
+        floor = ctrl["gain_floor"] * g21
+        gain = min(gain, floor) if g21 < 0.0 else max(gain, floor)
+    return s, drift, gain, -rho
+
+
+@jit
 def sliding_mode_command(
     ctrl: Any, state: Any, alpha_hat: float, ref: Any
 ) -> tuple[float, float, float, float, float]:
-    """(C_psi, C_delta, s0, s1, s2) of the paper law (21)+(45) or the coupled law, unlimited.
+    """(C_psi, C_delta, s0, s1, s2) of the paper law (21)+(45), the coupled law or the robust
+    coupled law (:func:`robust_surface`), unlimited.
 
-    Sliding values: paper (S_x, S_psi, S_delta) of (19); coupled (s, S_delta, NaN).
+    Sliding values: paper (S_x, S_psi, S_delta) of (19); coupled (s, S_delta, NaN); robust
+    (s, S_delta, the lean it asks for, -rho [rad]).
     """
     ctrl = fields(ctrl)
     k, eps, beta, lam = ctrl["k"], ctrl["epsilon"], ctrl["beta"], ctrl["lam"]
@@ -908,6 +1315,11 @@ def sliding_mode_command(
     e_v = x_dot - x_r_dot
     e_psi = psi - psi_r
     e_w = psi_dot - psi_r_dot
+    if ctrl["robust"]:
+        s, drift, gain, lean = robust_surface(
+            ctrl, e_x, e_v, e_psi, e_w, psi_r, alpha_s, f1 - x_r_ddot, f2 - psi_r_ddot, g11, g21
+        )
+        return -(reaching(s, k, eps, beta) + drift) / gain, c_delta, s, s_delta, lean
     s = c1 * e_x + c2 * e_v + c3 * e_psi + e_w
     drift = c1 * e_v + c2 * (f1 - x_r_ddot) + c3 * e_w + f2 - psi_r_ddot
     c_psi = -(reaching(s, k, eps, beta) + drift) / (c2 * g11 + g21)
@@ -944,6 +1356,26 @@ def limit_torques(
     right = max(-torque_limit, min(torque_limit, c_right))
     saturated = (left != c_left) or (right != c_right)
     return 0.5 * (left + right), 0.5 * (right - left), left, right, saturated
+
+
+@jit
+def allocate_torques(
+    c_psi: float, c_delta: float, torque_limit: float, balance_first: bool
+) -> tuple[float, float, float, float, bool]:
+    """(C_psi, C_delta, C_L, C_R, saturated) within +-limit [N m] per wheel.
+
+    ``balance_first``: C_psi is clipped to +-limit first and C_delta to what is left,
+    +-(limit - |C_psi|), so when both wheels saturate the pitch loop keeps its torque and only
+    the yaw gives way; otherwise the per-wheel clip of :func:`limit_torques` (which drops
+    pitch and yaw torque alike).
+    """
+    if not balance_first:
+        return limit_torques(c_psi, c_delta, torque_limit)
+    pitch = clip(c_psi, -torque_limit, torque_limit)
+    room = torque_limit - abs(pitch)
+    yaw = clip(c_delta, -room, room)
+    saturated = (pitch != c_psi) or (yaw != c_delta)
+    return pitch, yaw, pitch - yaw, pitch + yaw, saturated
 
 
 # --------------------------------------------------------------------------------------------

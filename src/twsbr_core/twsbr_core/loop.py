@@ -4,13 +4,20 @@ Control sample k at t_k = k T (T the control period in integer nanoseconds,
 :mod:`~twsbr_core.timebase`) runs these phases in this order; the ROS graph does the same, a
 node per phase (sim, observer, reference, controller)::
 
-    1. measure    y_k    = plant.measure(T)                       noisy positions
+    1. measure    y_k    = plant.measure(T)                       positions, through the sensors
     2. estimate   est_k  = observer.update(t_k, y_k, u_{k-1})     (7) over [t_{k-1}, t_k]
     3. reference  ref_k  = reference.sample(t_k, est_k.alpha)     x_r, psi_ref(alpha-hat), delta_r
     4. control    u*_k   = controller.request(est_k, ref_k)       the law's torques, unlimited
-    5. limit      u_k    = limited_command(u*_k, torque_limit)    per wheel, merged back
+    5. limit      u_k    = allocate(u*_k, torque_limit)           within the limit per wheel
        record the sample (:data:`COLUMNS`); stop if :func:`fallen` (psi_k)
-    6. apply      plant.advance(T, C_L, C_R)                      RK4 at the plant step, u_k held
+    6. apply      plant.advance(T, C_L, C_R)                      RK4, through the motors
+
+Phases 4 and 5 are ``controller.compute`` (the balance-first or per-wheel allocation of
+:func:`~twsbr_core.kernels.allocate_torques`). With an expected delay d_e
+(``control.expected_delay``) the loop assumes the command of t_k acts from t_k + d_e: the
+observer integrates each interval with the commands as they act (its command queue), the
+reference is that of t_k + d_e, and the law runs on the estimate predicted to t_k + d_e over
+the commands in flight (:func:`~twsbr_core.kernels.predict_state`).
 
 The sample count is :func:`~twsbr_core.timebase.sample_count` (t_0 = 0 to the duration); u_{-1}
 is zero and the observer's first sample only sets its time origin
@@ -27,23 +34,22 @@ Two codings of that one sequence, with one kernel per phase shared by both:
   for one. A test checks the two codings against each other bit for bit
   (test/twsbr_offline/test_batch.py, test/twsbr_core/test_loop.py).
 
-Seams for actuator and sensor models (issue 11; none is implemented yet)
-------------------------------------------------------------------------
-* **Sensors** belong to phase 1. Encoder quantization (x and delta from quantized wheel
-  angles, :mod:`twsbr_ros2_control.kinematics`) and an IMU pitch (bias, noise, filter lag on
-  psi) map the true state to y: :meth:`ClosedLoop.measure` (a plant wrapper's ``measure``,
-  as MuJoCo's offline plant does with its odometry) and the one ``y = ...`` line of phase 1 in
-  :func:`compiled_step`, with the sensor's parameters as a new record field of :data:`ROBOT`
-  and its state (last angles, filter) beside ``plant_state``.
-* **Actuators** belong to phase 6, which integrates the plant over [t_k, t_{k+1}] and may
-  split that interval. A command delay d applies u_{k-1} until t_k + d and u_k after it:
-  :meth:`ClosedLoop.apply` and phase 6 of :func:`compiled_step` then advance twice (held
-  commands per piece; on the plant's fine step when d is a multiple of it). A first-order
-  torque lag or a torque-speed curve changes the torque within a fine step:
-  :func:`~twsbr_core.kernels.plant_advance` (which evaluates (C_psi, C_delta) once per
-  interval, in one place) would carry the applied torques as extra RK4 states (the lag) or
-  clamp them per stage by the wheel speed x'/R - psi' (the curve), with their parameters in
-  :data:`~twsbr_core.plant.PLANT`. The controller's own wheel limit stays phase 5.
+Actuator and sensor models (issue 11; :mod:`twsbr_core.devices`, all off by default)
+--------------------------------------------------------------------------------------
+Both live in the plant (:class:`~twsbr_core.plant.PlantSimulator` and its :data:`PLANT`
+record), so the classes, the compiled loop and the simulator node run the same kernels:
+
+* **Sensors**, phase 1: :func:`~twsbr_core.kernels.measure` maps the true state to y
+  (encoders and an IMU pitch combined as the ros2_control adapter does, sample-time jitter),
+  from one row of noise draws per sample (the scenario's white noise, then the sensors'
+  standard normal draws: :meth:`~twsbr_core.plant.PlantSimulator.noise_block`).
+* **Actuators**, phase 6: :func:`~twsbr_core.kernels.actuated_advance` integrates
+  [t_k, t_{k+1}] through the motors: with a delay d the command joins the plant's command
+  queue (:mod:`twsbr_core.commands`) and the interval is split where the acting command
+  changes; each piece runs :func:`~twsbr_core.kernels.plant_advance` (clamp to the motors'
+  limit, then RK4 with the torque lag and the torque-speed curve evaluated per stage). The
+  controller's own wheel limit stays phase 5. A plant other than the simulator (MuJoCo's,
+  the benchmark's) brings its own ``measure`` and ``advance``.
 """
 
 from __future__ import annotations
@@ -57,7 +63,8 @@ import numpy as np
 
 from . import kernels
 from .baseline import LINEAR_OBSERVER, LQR, LinearObserver, LqrController
-from .control import SLIDING_MODE, Command, ControlLaw, SlidingModeController, limited_command
+from .commands import COMMAND_QUEUE
+from .control import PREDICTION, SLIDING_MODE, Command, ControlLaw, SlidingModeController
 from .disturbance_observer import DISTURBANCE_OBSERVER, DisturbanceObserver
 from .kernels import FALL_PITCH as FALL_PITCH  # the fall rule, re-exported with the loop
 from .kernels import fallen as fallen
@@ -85,8 +92,9 @@ COLUMNS = (
 # --------------------------------------------------------------------------------------------
 # The loop's parts, from a scenario.
 def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator) -> PlantSimulator:
-    """The true robot of ``scenario`` (true parameters, slope, disturbance, noise); ``kind``:
-    a subclass that integrates or measures otherwise (the benchmark's, a test's)."""
+    """The true robot of ``scenario`` (true parameters, slope, disturbance, noise, motors,
+    sensors; the odometry of the nominal robot); ``kind``: a subclass that integrates or
+    measures otherwise (the benchmark's, a test's)."""
     return kind(
         make_model(scenario.plant_model, scenario.true_robot),
         scenario.initial_state,
@@ -94,32 +102,39 @@ def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator)
         disturbance=Disturbance(scenario.disturbance),
         noise=MeasurementNoise(scenario.noise_power, scenario.noise_seed),
         step=scenario.plant_step,
+        actuator=scenario.actuator,
+        sensors=scenario.sensors,
+        odometry=(scenario.robot.R, scenario.robot.D),
     )
 
 
 def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver | DisturbanceObserver:
     """Observer (7), the baseline's linear observer when the law is ``lqr``, or (7) with the
-    disturbance model when ``observer.disturbance_model`` names frequencies."""
+    disturbance model when ``observer.disturbance_model`` names frequencies; (7) and the linear
+    observer with the controller's expected delay (their command queue)."""
     model = make_model(scenario.control_model, scenario.robot)
+    delay = scenario.controller.expected_delay
     if scenario.controller.law == "lqr":
-        return LinearObserver(model, scenario.observer)
-    if scenario.disturbance_model.active:
+        return LinearObserver(model, scenario.observer, expected_delay=delay)
+    if scenario.disturbance_model.active:  # no command queue: the scenario refuses a delay
         return DisturbanceObserver(model, scenario.observer, scenario.disturbance_model)
-    return AdaptiveObserver(model, scenario.observer)
+    return AdaptiveObserver(model, scenario.observer, expected_delay=delay)
 
 
 def build_reference(scenario: Scenario) -> ReferenceGenerator:
+    """x_r, psi_ref, delta_r, led by the controller's expected delay."""
     return ReferenceGenerator(
         make_model(scenario.control_model, scenario.robot),
         scenario.x_reference,
         scenario.delta_reference,
         psi_mode=scenario.psi_reference,
         alpha_limit=scenario.alpha_limit,
+        lead=scenario.controller.expected_delay,
     )
 
 
 def build_controller(scenario: Scenario) -> SlidingModeController | LqrController:
-    """The scenario's law: sliding mode (coupled or paper), or the LQR baseline."""
+    """The scenario's law: sliding mode (robust, coupled or paper), or the LQR baseline."""
     model = make_model(scenario.control_model, scenario.robot)
     if scenario.controller.law == "lqr":
         return LqrController(model, scenario.controller)
@@ -283,8 +298,7 @@ class ClosedLoop:
         y = self.measure()
         estimate = self.observer.update(t, y, self._held)
         reference = self.reference.sample(t, estimate.alpha)
-        request = self.controller.request(estimate.state, estimate.alpha, reference)
-        command = limited_command(*request, self.controller.config.torque_limit)
+        command = self.controller.compute(estimate.state, estimate.alpha, reference)
         self._held = (command.c_psi, command.c_delta)
         state = plant.state
         row = sample_row(t, state, plant.alpha, y, estimate, reference, command)
@@ -338,9 +352,12 @@ class ClosedLoop:
             reference=self.reference.params,
             controller=_gains_or_zero(sliding, SLIDING_MODE),
             lqr=_gains_or_zero(lqr, LQR),
+            prediction=controller.prediction,
+            issued=controller.issued,
             baseline=baseline,
             disturbance_aware=dob is not None,
             torque_limit=controller.config.torque_limit,
+            balance_first=controller.config.balance_first,
             step_ns=self.step_ns,
             n_samples=self.n_samples,
             k=0,
@@ -348,6 +365,8 @@ class ClosedLoop:
             held_psi=0.0,
             held_delta=0.0,
             plant_state=plant.state,
+            motor_torques=plant.motor_torques,
+            plant_commands=plant.commands,
             adaptive_state=adaptive.initial_state() if adaptive else 0.0,
             linear_state=linear.initial_state() if linear else 0.0,
             disturbance_state=dob.initial_state() if dob else 0.0,
@@ -358,7 +377,7 @@ class ClosedLoop:
             self.reference.x_profile.moves_array(),
             self.reference.delta_profile.moves_array(),
         )
-        return CompiledRobot(record, tables, plant.noise.block(self.n_samples, self.period))
+        return CompiledRobot(record, tables, plant.noise_block(self.n_samples, self.period))
 
 
 # --------------------------------------------------------------------------------------------
@@ -374,9 +393,12 @@ ROBOT = kernels.struct(
     ("reference", REFERENCE),
     ("controller", SLIDING_MODE),
     ("lqr", LQR),
+    ("prediction", PREDICTION),  # the law's prediction over the expected delay (phase 4)
+    ("issued", COMMAND_QUEUE),  # the commands the law issued (what the prediction integrates)
     ("baseline", np.bool_),  # LQR + Luenberger observer instead of a sliding mode + (7)
     ("disturbance_aware", np.bool_),  # (7) with the disturbance model instead of (7)
     ("torque_limit", np.float64),  # phase 5, per wheel [N m]
+    ("balance_first", np.bool_),  # phase 5: balance-first allocation, else per wheel
     ("step_ns", np.int64),  # control period [ns]
     ("n_samples", np.int64),
     ("k", np.int64),  # next sample
@@ -384,6 +406,8 @@ ROBOT = kernels.struct(
     ("held_psi", np.float64),  # u_{k-1} = (C_psi, C_delta) [N m]
     ("held_delta", np.float64),
     ("plant_state", np.float64, (6,)),  # true state, state order (SI)
+    ("motor_torques", np.float64, (2,)),  # (C_L, C_R) of the motors [N m] (their lag)
+    ("plant_commands", COMMAND_QUEUE),  # the commands issued (the actuator delay's queue)
     ("adaptive_state", np.float64, (kernels.ADAPTIVE_STATE_SIZE,)),  # z of observer (7)
     ("linear_state", np.float64, (6,)),  # x-hat of the linear observer
     ("disturbance_state", np.float64, (kernels.DOB_STATE_SIZE,)),  # z of the disturbance-aware
@@ -406,7 +430,7 @@ class CompiledRobot:
 
     record: np.ndarray  # ROBOT: the parts' records and the loop's state
     tables: RobotTables
-    noise: np.ndarray  # (n_samples, 3): the measurement noise draws, sample by sample
+    noise: np.ndarray  # (n_samples, devices.NOISE_COLUMNS): the noise draws, sample by sample
 
 
 def _gains_or_zero(part: Any, dtype: np.dtype) -> Any:
@@ -414,58 +438,107 @@ def _gains_or_zero(part: Any, dtype: np.dtype) -> Any:
 
 
 @kernels.jit
+def _observe(
+    robot: Any,
+    interval: float,
+    steps: int,
+    y_prev: tuple[float, float, float],
+    y: tuple[float, float, float],
+    u: tuple[float, float],
+) -> None:
+    """Phase 2's integration over one interval (or piece) with u held, by the robot's observer."""
+    if robot["baseline"]:
+        kernels.linear_observer_integrate(
+            robot["linear_observer"], robot["linear_state"], interval, steps, y_prev, y, u
+        )
+    elif robot["disturbance_aware"]:
+        kernels.disturbance_observer_integrate(
+            robot["disturbance_observer"], robot["disturbance_state"], interval, steps,
+            y_prev, y, u,
+        )  # fmt: skip
+    else:
+        kernels.adaptive_observer_integrate(
+            robot["observer"], robot["adaptive_state"], interval, steps, y_prev, y, u
+        )
+
+
+@kernels.jit
 def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.ndarray) -> None:
     """Sample ``robot.k`` of one robot (phases 1-6), its ``row`` of the time series filled.
 
-    ``noise``: this sample's measurement noise draw (x, psi, delta).
+    ``noise``: this sample's noise draws (:func:`~twsbr_core.kernels.measure`).
     """
     k = robot["k"]
-    t = (k * robot["step_ns"]) / NS_PER_S
+    t_ns = k * robot["step_ns"]
+    t = t_ns / NS_PER_S
     state = robot["plant_state"]
     # 1. measure
-    y = (state[0] + noise[0], state[1] + noise[1], state[2] + noise[2])
-    # 2. estimate, over [t_{k-1}, t_k] with u_{k-1} held
+    y = kernels.measure(robot["plant"], state, noise, robot["step_ns"] / NS_PER_S)
+    # 2. estimate, over [t_{k-1}, t_k] with u_{k-1} held (or the queued commands as they act)
     u = (robot["held_psi"], robot["held_delta"])
-    if robot["baseline"]:
-        x_hat = robot["linear_state"]
-        interval, steps, y_prev = kernels.take_measurement(robot["sampling"], x_hat, t, y)
-        if steps > 0:
-            kernels.linear_observer_integrate(
-                robot["linear_observer"], x_hat, interval, steps, y_prev, y, u
-            )
+    sampling = robot["sampling"]
+    baseline = robot["baseline"]
+    if sampling["delay_ns"] > 0 and k > 0:
+        kernels.queue_push(sampling["queue"], t_ns - robot["step_ns"], u[0], u[1], 0.0, 0.0)
+    x_hat, z = robot["linear_state"], robot["adaptive_state"]
+    t_previous = sampling["time"]
+    if baseline:  # three calls: the three states are different numba types
+        interval, steps, y_prev = kernels.take_measurement(sampling, x_hat, t, y)
+    elif robot["disturbance_aware"]:
+        interval, steps, y_prev = kernels.take_measurement(
+            sampling, robot["disturbance_state"], t, y
+        )
+    else:
+        interval, steps, y_prev = kernels.take_measurement(sampling, z, t, y)
+    if steps > 0 and sampling["delay_ns"] == 0:
+        _observe(robot, interval, steps, y_prev, y, u)
+    elif steps > 0:
+        pieces = np.empty((sampling["queue"]["stamp_ns"].shape[0] + 1, 10))
+        n = kernels.observer_pieces(
+            sampling["queue"], sampling["delay_ns"], t_previous, interval, y_prev, y,
+            sampling["max_substep"], pieces,
+        )  # fmt: skip
+        for i in range(n):
+            piece = pieces[i]  # not ``row``: that is this sample's output
+            _observe(
+                robot, piece[0], int(piece[1]), (piece[2], piece[3], piece[4]),
+                (piece[5], piece[6], piece[7]), (piece[8], piece[9]),
+            )  # fmt: skip
+    if baseline:
         estimate = (x_hat[0], x_hat[1], x_hat[2], x_hat[3], x_hat[4], x_hat[5])
         alpha_hat, gain = 0.0, math.nan
     elif robot["disturbance_aware"]:
-        z = robot["disturbance_state"]
-        interval, steps, y_prev = kernels.take_measurement(robot["sampling"], z, t, y)
-        if steps > 0:
-            kernels.disturbance_observer_integrate(
-                robot["disturbance_observer"], z, interval, steps, y_prev, y, u
-            )
-        estimate, alpha_hat, gain = kernels.disturbance_observer_estimate(z)
+        estimate, alpha_hat, gain = kernels.disturbance_observer_estimate(
+            robot["disturbance_state"]
+        )
     else:
-        z = robot["adaptive_state"]
-        interval, steps, y_prev = kernels.take_measurement(robot["sampling"], z, t, y)
-        if steps > 0:
-            kernels.adaptive_observer_integrate(robot["observer"], z, interval, steps, y_prev, y, u)
         estimate, alpha_hat, gain = kernels.adaptive_observer_estimate(z)
-    # 3. reference
+    # 3. reference (for the time the command acts: t + the expected delay)
     reference = kernels.reference_sample(
         robot["reference"], tables.x_moves, tables.delta_moves, t, alpha_hat
     )
-    # 4. control
-    if robot["baseline"]:
-        c_psi, c_delta = kernels.lqr_command(robot["lqr"], estimate, reference)
+    # 4. control, on the estimate predicted over the expected delay
+    predicting = robot["prediction"]["delay_ns"] > 0
+    command_state = estimate
+    if predicting:
+        command_state = kernels.predict_state(
+            robot["prediction"], robot["issued"], estimate, alpha_hat, t,
+            tables.slope_changes[:0], tables.disturbance[:0],
+        )  # fmt: skip
+    if baseline:
+        c_psi, c_delta = kernels.lqr_command(robot["lqr"], command_state, reference)
         sliding = (math.nan, math.nan, math.nan)
     else:
         c_psi, c_delta, s0, s1, s2 = kernels.sliding_mode_command(
-            robot["controller"], estimate, alpha_hat, reference
+            robot["controller"], command_state, alpha_hat, reference
         )
         sliding = (s0, s1, s2)
     # 5. limit
-    c_psi, c_delta, c_left, c_right, _ = kernels.limit_torques(
-        c_psi, c_delta, robot["torque_limit"]
+    c_psi, c_delta, c_left, c_right, _ = kernels.allocate_torques(
+        c_psi, c_delta, robot["torque_limit"], robot["balance_first"]
     )
+    if predicting:
+        kernels.queue_push(robot["issued"], t_ns, c_psi, c_delta, c_left, c_right)
     robot["held_psi"] = c_psi
     robot["held_delta"] = c_delta
     alpha = kernels.slope_at(robot["plant"]["slope_initial"], tables.slope_changes, t)
@@ -479,9 +552,10 @@ def compiled_step(robot: Any, tables: RobotTables, noise: np.ndarray, row: np.nd
     if k + 1 < robot["n_samples"]:
         duration = ((k + 1) * robot["step_ns"]) / NS_PER_S - t
         slope_changes, disturbance = tables.slope_changes, tables.disturbance
-        kernels.plant_advance(
-            robot["plant"], state, t, duration, c_left, c_right, slope_changes, disturbance
-        )
+        kernels.actuated_advance(
+            robot["plant"], robot["plant_commands"], state, robot["motor_torques"], t_ns, t,
+            duration, c_left, c_right, slope_changes, disturbance,
+        )  # fmt: skip
 
 
 @kernels.jit
@@ -490,7 +564,8 @@ def run_compiled(
 ) -> None:
     """Samples ``robot.k`` up to ``k_stop`` (exclusive), the robot's last one or its fall.
 
-    ``noise`` (n_samples, 3) and ``rows`` (n_samples, len(COLUMNS)) by sample index.
+    ``noise`` (n_samples, devices.NOISE_COLUMNS) and ``rows`` (n_samples, len(COLUMNS)) by
+    sample index.
     """
     robot = kernels.fields(robot)
     stop = min(k_stop, robot["n_samples"])

@@ -43,7 +43,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .control import LAWS, ControllerConfig
+from .control import ALLOCATIONS, LAWS, ControllerConfig
+from .devices import ActuatorConfig, SensorConfig
 from .disturbance_observer import DisturbanceModel
 from .models import MODELS
 from .observer import ObserverConfig
@@ -279,8 +280,8 @@ def _owners() -> dict[str, type]:
     return {
         "": Scenario, "controller": ControllerConfig, "observer": ObserverConfig,
         "bounds": ProlongationBounds, "robot": RobotParameters, "x_reference": Profile,
-        "delta_reference": Profile, "slope": SlopeProfile,
-        "disturbance_model": DisturbanceModel,
+        "delta_reference": Profile, "slope": SlopeProfile, "actuator": ActuatorConfig,
+        "sensors": SensorConfig, "disturbance_model": DisturbanceModel,
     }  # fmt: skip
 
 
@@ -428,12 +429,38 @@ _ROWS: list[Tunable] = [
     Tunable("plant.step", FLOAT, _S, "RK4 step of the simulated robot (MuJoCo: its "
             "timestep).", closed(1e-6, 0.01), field="plant_step"),
     *_robot_rows(),
+    # --- scenario: the simulated robot's motors and sensors (devices.py; all off by default)
+    Tunable("actuator.delay", FLOAT, _S, "A command computed at t_k acts on the wheels from "
+            "t_k + delay (any value, at most 62 control periods; zero torque before t_0 + "
+            "delay).", closed(0.0, 0.25), field="actuator.delay"),
+    Tunable("actuator.torque_limit", FLOAT, "N m", "Per-wheel torque limit of the motors: a "
+            "command over it is clamped (and counted).", positive(1e4), default=UNSET,
+            unset_from="control.torque_limit", field="actuator.torque_limit"),
+    Tunable("actuator.time_constant", FLOAT, _S, "First-order lag of each wheel's torque "
+            "(0: none).", closed(0.0, 1.0), field="actuator.time_constant"),
+    Tunable("actuator.no_load_speed", FLOAT, "rad/s", "Linear torque-speed curve: the torque "
+            "in the direction the wheel turns (relative to the body) falls from "
+            "actuator.torque_limit at rest to 0 at this speed (0: no curve).",
+            closed(0.0, 1e4), field="actuator.no_load_speed"),
+    Tunable("sensors.encoder_resolution", INT, "counts/rev", "Wheel encoders: the wheel angle "
+            "relative to the body is read to this resolution; x and delta come from encoder "
+            "angle + IMU pitch as the ros2_control adapter builds them (0: exact).",
+            closed(0, 2**31 - 1), field="sensors.encoder_resolution"),
+    Tunable("sensors.pitch_noise_std", FLOAT, "rad", "IMU pitch: white noise per sample (it "
+            "enters x through the rolling angle, R times).", closed(0.0, 1.0),
+            field="sensors.pitch_noise_std"),
+    Tunable("sensors.pitch_bias", FLOAT, "rad", "IMU pitch: constant error.",
+            closed(-0.5, 0.5), field="sensors.pitch_bias"),
+    Tunable("sensors.sample_jitter_std", FLOAT, _S, "Each measurement is taken at t_k + j, "
+            "j ~ N(0, std^2) clipped to half a period, and still stamped t_k (0: on time).",
+            closed(0.0, 0.1), field="sensors.sample_jitter_std"),
     # --- scenario: control ---------------------------------------------------------------
     Tunable("control.model", STR, "", "Internal model of observer, reference and controller.",
             choices=tuple(sorted(MODELS)), field="control_model"),
-    Tunable("control.law", STR, "", "Control law: coupled (default, balances), paper "
-            "((21) with (45)) or lqr (LQR + linear observer, no slope estimate).",
-            choices=LAWS, field="controller.law"),
+    Tunable("control.law", STR, "", "Control law: robust (default: the coupled law within the "
+            "torque it has, balance first, optionally delay-compensated), coupled (balances "
+            "with torque to spare), paper ((21) with (45)) or lqr (LQR + linear observer, no "
+            "slope estimate).", choices=LAWS, field="controller.law"),
     Tunable("control.k", FLOAT, "N m", "Reaching gain k of (21).", positive(1e4),
             field="controller.k"),
     Tunable("control.epsilon", FLOAT, "", "Boundary-layer width eps of (21).", positive(100.0),
@@ -441,12 +468,38 @@ _ROWS: list[Tunable] = [
     Tunable("control.beta", FLOAT, "1/s", "Linear reaching gain beta of (21).", positive(1e4),
             field="controller.beta"),
     Tunable("control.lambda", FLOAT, "1/s", "lambda of the sliding variable (19); the yaw "
-            "channel of both laws.", positive(1e4), field="controller.lam"),
-    Tunable("control.sliding_poles", FLOATS, "1/s", "Coupled law: 3 distinct poles of the "
-            "sliding x/psi dynamics.", Range(-1e4, 0.0, high_open=True), length=3,
+            "channel of every sliding-mode law.", positive(1e4), field="controller.lam"),
+    Tunable("control.sliding_poles", FLOATS, "1/s", "Coupled and robust laws: 3 distinct "
+            "poles of the sliding x/psi dynamics.", Range(-1e4, 0.0, high_open=True), length=3,
             field="controller.sliding_poles"),
     Tunable("control.torque_limit", FLOAT, "N m", "Per-wheel |C_L|, |C_R| limit the "
-            "controller applies after the split.", positive(1e4), field="controller.torque_limit"),
+            "controller assumes and applies after the split.", positive(1e4),
+            field="controller.torque_limit"),
+    Tunable("control.allocation", STR, "", "Wheel limit: balance_first (C_psi clipped first, "
+            "C_delta gets the torque left) or per_wheel (each wheel clipped: pitch and yaw "
+            "torque lost alike).", choices=ALLOCATIONS, default=UNSET,
+            unset="balance_first with law robust, per_wheel otherwise",
+            field="controller.allocation"),
+    Tunable("control.lean_fraction", FLOAT, "", "robust: the lean bound of the surface is "
+            "this fraction of the lean the spare torque (limit minus the slope's holding "
+            "torque) holds at rest (0: no lean bound).", closed(0.0, 10.0),
+            field="controller.lean_fraction"),
+    Tunable("control.lean_max", FLOAT, "rad", "robust: cap of the lean bound.",
+            positive(1.5), field="controller.lean_max"),
+    Tunable("control.speed_max", FLOAT, "m/s", "robust: bound of the surface's speed demand "
+            "(0: none).", closed(0.0, 100.0), field="controller.speed_max"),
+    Tunable("control.saturation_margin", FLOAT, "", "robust: fraction of each bound over "
+            "which its smooth saturation bends.", Range(0.0, 1.0, low_open=True,
+                                                         high_open=True),
+            field="controller.saturation_margin"),
+    Tunable("control.gain_floor", FLOAT, "", "robust: the input gain of s' is kept at least "
+            "this fraction of |g21| with g21's sign (0: no floor).",
+            Range(0.0, 1.0, high_open=True), field="controller.gain_floor"),
+    Tunable("control.expected_delay", FLOAT, _S, "The loop delay the observer and controller "
+            "assume (any value, at most 62 control periods): the observer integrates the "
+            "commands as they act, the law runs on the estimate predicted to the time its "
+            "command acts, the reference is that time's (0: none).", closed(0.0, 0.25),
+            field="controller.expected_delay"),
     Tunable("control.psi_reference", STR, "", "psi_ref from alpha-hat: exact (equilibrium of "
             "the internal model) or paper (eq. 18).", choices=PSI_REFERENCE_MODES,
             field="psi_reference"),
@@ -467,12 +520,14 @@ _ROWS: list[Tunable] = [
     Tunable("observer.max_substep", FLOAT, _S, "Longest RK4 substep of (7) between "
             "measurements.", closed(1e-6, 0.1), field="observer.max_substep"),
     Tunable("observer.initial_estimate", FLOATS, "m, rad, rad, m/s, rad/s, rad/s",
-            "xh(0) (section 4).", closed(-1e3, 1e3), length=6,
+            "xh(0); default at rest (the paper scenarios pin section 4's values).",
+            closed(-1e3, 1e3), length=6,
             field="observer.initial_estimate"),
     Tunable("observer.initial_alpha", FLOAT, "rad", "rho-hat(0), the initial slope estimate.",
             closed(-1.5, 1.5), field="observer.initial_alpha"),
     Tunable("observer.start_at_measurement", BOOL, "", "true: the positions of xh(0) are the "
-            "first measurement (velocities and alpha-hat keep theirs).",
+            "first measurement (velocities and alpha-hat keep theirs); false in the paper "
+            "scenarios (the paper's start).",
             field="observer.start_at_measurement"),
     # Beyond the paper: the disturbance-aware observer (disturbance_observer.py).
     *(Tunable(f"observer.disturbance_model.{channel}", FLOATS, "rad/s", "Known angular "
@@ -535,9 +590,6 @@ _ROWS: list[Tunable] = [
     Tunable("hold_timeout", FLOAT, _S, "Real time: zero torque when no valid "
             "wheel_effort_commands came for this long (wall clock; 0: hold the last command "
             "forever).", _ANY_TIMEOUT, default=0.2),
-    Tunable("actuator.torque_limit", FLOAT, "N m", "Per-wheel torque limit of the motors: a "
-            "command over it is clamped (and counted).", positive(1e4), default=UNSET,
-            unset_from="control.torque_limit"),
     Tunable("wheel_joints", STRS, "", "Wheel joint names, in the order of "
             "wheel_effort_commands data (one containing left, one right).", length=2,
             default=("left_wheel_joint", "right_wheel_joint")),

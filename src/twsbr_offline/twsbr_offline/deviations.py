@@ -250,6 +250,15 @@ def _scenario_2_section() -> tuple[list[str], dict[tuple[str, str, str], Simulat
         "frequency; scenario 1's pitch disturbance (amplitude 0.02) is only the second "
         "(`--per-channel 2`).",
     ]
+    s1_aware = runs[("paper_scenario_1", "physical", "known")]
+    s1_metrics = result_metrics(s1_aware)
+    s1_verdict = run_verdict(result_series(s1_aware), s1_metrics)
+    s1_x = _fmt(s1_metrics["x_max_abs_error_m"])
+    s1_outcome = (
+        f"the robot falls at t = {s1_verdict.fall_time_s:.2f} s"
+        if s1_metrics["fell"]
+        else f"it balances; max |x - x_r| is {s1_x} m ({s1_verdict.result})"
+    )
     s1_gain = _largest_gain("paper_scenario_1")
     s2_gain = _largest_gain("paper_scenario_2")
     paper_aware = runs[("paper_scenario_2", "paper", "known")]
@@ -273,10 +282,9 @@ def _scenario_2_section() -> tuple[list[str], dict[tuple[str, str, str], Simulat
         "observer's",
         f"poles): the injection gain grows to {s1_gain:.3g} (largest entry of L; "
         f"{s2_gain:.3g} for scenario 2), and from",
-        "scenario 1's start (psi(0) = 0.5 rad, the paper's wrong x-hat(0)) the robot falls on "
-        "the derived",
-        "model. The disturbance model is for known, slow sinusoids; the default stays observer "
-        "(7).",
+        "scenario 1's start (psi(0) = 0.5 rad, the paper's wrong x-hat(0)) on the derived "
+        f"model {s1_outcome}.",
+        "The disturbance model is for known, slow sinusoids; the default stays observer (7).",
         "",
     ]
     return lines, runs
