@@ -19,7 +19,9 @@ from .models import PlantModel
 from .prolongation import ProlongationBounds
 from .reference import ReferenceSample
 
-LAWS = ("coupled", "paper", "lqr")
+LAWS = ("coupled", "paper", "lqr", "mpc")
+#: Laws that estimate with the LQR baseline's linear observer (no slope estimate).
+LINEAR_OBSERVER_LAWS = ("lqr", "mpc")
 
 
 @dataclass(frozen=True)
@@ -27,14 +29,16 @@ class ControllerConfig:
     """Design parameters of the laws (section 4 values as defaults).
 
     Attributes:
-        law: ``'coupled'`` (default, balances), ``'paper'`` (eq. (21) with (45)) or ``'lqr'``
-            (the baseline of :mod:`twsbr_core.baseline`: LQR + linear observer, no slope).
+        law: ``'coupled'`` (default, balances), ``'paper'`` (eq. (21) with (45)), ``'lqr'``
+            (the baseline of :mod:`twsbr_core.baseline`: LQR + linear observer, no slope) or
+            ``'mpc'`` (constrained MPC with the same observer, package ``twsbr_mpc``).
         k: reaching gain k of (21) (paper: 16).
         epsilon: boundary-layer width eps of (21) (paper: 0.1).
         beta: linear reaching gain beta of (21) [1/s] (paper: 10).
         lam: lambda of the sliding variable (19) [1/s] (paper: 10); the yaw channel of both laws.
         sliding_poles: poles [1/s] of the reduced (sliding) x/psi dynamics of the coupled surface.
         torque_limit: |C_L|, |C_R| limit [N m], applied after the split.
+        mpc_horizon: prediction horizon N of the MPC [samples].
         bounds: the Lipschitz prolongation used inside F-tilde and G-tilde.
     """
 
@@ -45,6 +49,7 @@ class ControllerConfig:
     lam: float = 10.0
     sliding_poles: tuple[float, float, float] = (-6.0, -7.0, -8.0)
     torque_limit: float = 100.0
+    mpc_horizon: int = 50
     bounds: ProlongationBounds = field(default_factory=ProlongationBounds)
 
     def __post_init__(self) -> None:
@@ -54,6 +59,9 @@ class ControllerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"controller '{name}' must be finite and > 0, got {value!r}")
+        horizon = self.mpc_horizon
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ValueError(f"controller 'mpc_horizon' must be an integer >= 1, got {horizon!r}")
         poles = tuple(float(p) for p in self.sliding_poles)
         if len(poles) != 3 or not all(math.isfinite(p) and p < 0 for p in poles):
             raise ValueError("controller 'sliding_poles' must be 3 finite negative numbers")

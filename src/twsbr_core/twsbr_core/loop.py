@@ -15,7 +15,8 @@ import math
 from collections.abc import Sequence
 
 from .baseline import LinearObserver, LqrController
-from .control import Command, SlidingModeController
+from .control import LINEAR_OBSERVER_LAWS, Command, SlidingModeController
+from .laws import PROVIDERS, provided_law
 from .models import make_model
 from .observer import AdaptiveObserver, Estimate
 from .plant import Disturbance, MeasurementNoise, PlantSimulator
@@ -52,9 +53,9 @@ def build_plant(scenario: Scenario) -> PlantSimulator:
 
 
 def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver:
-    """Observer (7), or the baseline's linear observer when the law is ``lqr``."""
+    """Observer (7), or the baseline's linear observer when the law is ``lqr`` or ``mpc``."""
     model = make_model(scenario.control_model, scenario.robot)
-    if scenario.controller.law == "lqr":
+    if scenario.controller.law in LINEAR_OBSERVER_LAWS:
         return LinearObserver(model, scenario.observer)
     return AdaptiveObserver(model, scenario.observer)
 
@@ -70,7 +71,10 @@ def build_reference(scenario: Scenario) -> ReferenceGenerator:
 
 
 def build_controller(scenario: Scenario) -> SlidingModeController | LqrController:
-    """The scenario's law: sliding mode (coupled or paper), or the LQR baseline."""
+    """The scenario's law: sliding mode (coupled or paper), the LQR baseline, or a law another
+    package provides (``mpc``: :mod:`twsbr_core.laws`)."""
+    if scenario.controller.law in PROVIDERS:
+        return provided_law(scenario.controller.law)(scenario)
     model = make_model(scenario.control_model, scenario.robot)
     if scenario.controller.law == "lqr":
         return LqrController(model, scenario.controller)

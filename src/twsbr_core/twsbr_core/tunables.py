@@ -430,7 +430,8 @@ _ROWS: list[Tunable] = [
     Tunable("control.model", STR, "", "Internal model of observer, reference and controller.",
             choices=tuple(sorted(MODELS)), field="control_model"),
     Tunable("control.law", STR, "", "Control law: coupled (default, balances), paper "
-            "((21) with (45)) or lqr (LQR + linear observer, no slope estimate).",
+            "((21) with (45)), lqr (LQR + linear observer, no slope estimate) or mpc "
+            "(constrained MPC, package twsbr_mpc, with the lqr observer).",
             choices=LAWS, field="controller.law"),
     Tunable("control.k", FLOAT, "N m", "Reaching gain k of (21).", positive(1e4),
             field="controller.k"),
@@ -445,6 +446,8 @@ _ROWS: list[Tunable] = [
             field="controller.sliding_poles"),
     Tunable("control.torque_limit", FLOAT, "N m", "Per-wheel |C_L|, |C_R| limit the "
             "controller applies after the split.", positive(1e4), field="controller.torque_limit"),
+    Tunable("control.mpc_horizon", INT, "samples", "MPC: prediction horizon N (control "
+            "periods).", closed(1, 500), field="controller.mpc_horizon"),
     Tunable("control.psi_reference", STR, "", "psi_ref from alpha-hat: exact (equilibrium of "
             "the internal model) or paper (eq. 18).", choices=PSI_REFERENCE_MODES,
             field="psi_reference"),
@@ -574,6 +577,10 @@ _ROWS: list[Tunable] = [
     Tunable("estimate_timeout", FLOAT, _S, "Latch a fault (zero torque) when control samples "
             "are more than this far apart: in sample time (stamps) in both modes and, on wall "
             "time only, since the last one (0: off).", _ANY_TIMEOUT, default=0.5),
+    Tunable("mpc_time_budget", FLOAT, _S, "MPC, wall time only: a solve longer than this is "
+            "answered by the LQR command instead and counted (0: no budget; lockstep never "
+            "replaces, so it stays deterministic).", closed(0.0, 1.0), default=UNSET,
+            unset="half the control period"),
     Tunable("fall_pitch", FLOAT, "rad", "Latch a fault (zero torque) when |psi-hat| exceeds "
             "this (the robot fell).", closed(0.01, math.pi), default=1.0),
 ]

@@ -27,10 +27,12 @@ from twsbr_core.control import SlidingModeController
 from twsbr_core.loop import COLUMNS, FALL_PITCH
 from twsbr_core.models import make_model
 from twsbr_core.observer import AdaptiveObserver
+from twsbr_core.params import ConfigError
 from twsbr_core.plant import Disturbance, MeasurementNoise
 from twsbr_core.scenario import Scenario
 from twsbr_core.timebase import NS_PER_S, period_ns
 
+from .classloop import COMPILED_LAWS
 from .simulation import SimulationResult
 
 #: Time-series memory one chunk of robots may take [bytes] (the chunk shrinks to fit).
@@ -356,6 +358,10 @@ def simulate_batch(
     called between them. A result's ``wall_seconds`` is its chunk's wall time divided by the
     chunk's size (the cost per robot).
     """
+    laws = {s.controller.law for s in scenarios} - set(COMPILED_LAWS)
+    if laws:
+        raise ConfigError(f"control law(s) {sorted(laws)} cannot run in the compiled batch "
+                          "engine: use twsbr_offline.classloop.run_scenarios")
     total = len(scenarios)
     if total == 0:
         return

@@ -84,6 +84,7 @@ from twsbr_core.params import ConfigError, RobotParameters
 from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.scenario import Scenario, load_scenario
 
+from .classloop import COMPILED_LAWS
 from .metrics import (
     TRANSIENT_S,
     final_mean_offset,
@@ -714,6 +715,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         specs = parse_specs(args.vary if args.vary else DEFAULT_VARY)
         base = load_scenario(args.scenario, scenario_overrides(args))
+        if base.controller.law not in COMPILED_LAWS:
+            raise ConfigError(f"--control-law {base.controller.law}: the Monte Carlo runs on "
+                              f"the compiled batch engine, which runs {list(COMPILED_LAWS)}")
         sample_draws(specs, args.seed, args.n)  # domain errors before any simulation
     except ConfigError as exc:
         return _error(str(exc))

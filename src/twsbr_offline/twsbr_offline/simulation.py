@@ -34,9 +34,14 @@ def simulate(
     """Run ``scenario`` offline; ``progress(fraction)`` is called about 100 times.
 
     The loop of the module docstring, compiled: a batch of one robot
-    (:func:`twsbr_offline.batch.simulate_batch`).
+    (:func:`twsbr_offline.batch.simulate_batch`); a law that is not a kernel (``mpc``) runs
+    on the classes instead (:func:`twsbr_offline.classloop.simulate_classes`).
     """
     from .batch import simulate_batch  # batch builds on this module
+    from .classloop import COMPILED_LAWS, simulate_classes
+
+    if scenario.controller.law not in COMPILED_LAWS:
+        return simulate_classes(scenario, progress)
 
     segments = 100 if progress is not None else 1
     return next(iter(simulate_batch([scenario], progress, chunk_size=1, segments=segments)))

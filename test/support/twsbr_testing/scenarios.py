@@ -26,3 +26,23 @@ def scenario_with_everything(law: str, duration: float = 1.5) -> Scenario:
         x_reference=Profile(0.0, (TrapezoidalMove(0.2, 0.3, 0.5, 1.0),)),
         delta_reference=Profile(0.1, (TrapezoidalMove(0.5, 0.2, 0.4, 2.0),)),
     )
+
+
+def at_rest(law: str, psi0: float, torque_limit: float, duration: float = 5.0) -> Scenario:
+    """Start at rest leaning ``psi0`` [rad] on flat ground, hold x = 0: no moves, slope,
+    disturbance or noise; the observer starts at the first measurement with zero velocities;
+    the controller (and the plant, through the law) limited to ``torque_limit`` [N m]."""
+    base = load_scenario("paper_scenario_1").with_overrides(law=law, duration=duration)
+    return dataclasses.replace(
+        base,
+        initial_state=(0.0, psi0, 0.0, 0.0, 0.0, 0.0),
+        noise_power=0.0,
+        slope=SlopeProfile(0.0, ()),
+        disturbance=(),
+        x_reference=Profile(0.0, ()),
+        delta_reference=Profile(0.0, ()),
+        observer=dataclasses.replace(
+            base.observer, initial_estimate=(0.0,) * 6, start_at_measurement=True
+        ),
+        controller=dataclasses.replace(base.controller, torque_limit=torque_limit),
+    )
