@@ -6,7 +6,7 @@
   ros__parameters:
     scenario: paper_scenario_1
     # control:
-      # law: coupled                         # coupled | paper | lqr; unset: the scenario's value
+      # law: coupled                         # coupled | paper | lqr | mpc; unset: the scenario's value
       # model: physical                      # paper | physical; unset: the scenario's value
       # k: 16.0                              # [N m] (0, 10000]; unset: the scenario's value
       # epsilon: 0.1                         # (0, 100]; unset: the scenario's value
@@ -14,8 +14,10 @@
       # lambda: 10.0                         # [1/s] (0, 10000]; unset: the scenario's value
       # sliding_poles: [-6.0, -7.0, -8.0]    # [1/s] [-10000, 0), 3 values; unset: the scenario's value
       # torque_limit: 100.0                  # [N m] (0, 10000]; unset: the scenario's value
+      # mpc_horizon: 50                      # [samples] [1, 500]; unset: the scenario's value
     wheel_joints: [left_wheel_joint, right_wheel_joint] # 2 values
     estimate_timeout: 0.5                    # [s] [0, 3600]
     fall_pitch: 1.0                          # [rad] [0.01, 3.14159]
+    # mpc_time_budget:                       # [s] [0, 1]; unset: half the control period
     diagnostics_period: 1.0                  # [s] [0, 3600]
     clock_from_stamps: true

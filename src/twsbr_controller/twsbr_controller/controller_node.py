@@ -1,4 +1,4 @@
-"""Controller node: ROS adapter around ``twsbr_core.control.SlidingModeController``.
+"""Controller node: ROS adapter around the law of ``twsbr_core.loop.build_controller``.
 
 Subscribes ``estimated_state`` (JointState x-hat), ``estimated_slope`` (alpha-hat, used by
 F-tilde / G-tilde of the law) and ``reference`` (JointTrajectory); for each stamp t_k for which
@@ -33,7 +33,9 @@ simulator) and on wall time zero is re-sent every 50 ms during an outage. Only
 ``~/reset`` (``std_srvs/Trigger``) clears it; it refuses while the last estimate says the
 robot is down, and the stale checks re-arm with the next control sample. The per-wheel
 ``control.torque_limit`` is applied to every command (and a non-finite torque becomes a fault
-and zero). Status on ``/diagnostics``.
+and zero). Status on ``/diagnostics``; with ``control.law: mpc`` also the MPC's solve time
+(p50 / p99 / max over the samples since the last status) and its fallbacks to the LQR command
+(a failed solve; on wall time, a solve longer than ``mpc_time_budget``).
 """
 
 from __future__ import annotations
@@ -90,8 +92,9 @@ INVALID_ESTIMATE_REASONS = ('non_finite', 'magnitude')
 #: The tunables this node uses (twsbr_core.tunables): its ROS parameters.
 PARAMETERS = (
     'scenario', 'control.law', 'control.model', 'control.k', 'control.epsilon', 'control.beta',
-    'control.lambda', 'control.sliding_poles', 'control.torque_limit', 'wheel_joints',
-    'estimate_timeout', 'fall_pitch', 'diagnostics_period', 'clock_from_stamps',
+    'control.lambda', 'control.sliding_poles', 'control.torque_limit', 'control.mpc_horizon',
+    'wheel_joints', 'estimate_timeout', 'fall_pitch', 'mpc_time_budget', 'diagnostics_period',
+    'clock_from_stamps',
 )
 
 #: Unpaired inputs kept per stream (by stamp); older ones are dropped, so a stream that
@@ -120,6 +123,11 @@ class ControllerNode(Node):
         self.torque_limit = self.scenario.controller.torque_limit
         self._stamp_clock = declare_clock_from_stamps(self)
         self._wall_time = not use_sim_time(self)
+        if self._wall_time and hasattr(self.controller, 'time_budget'):
+            # The MPC's overrun fallback acts on wall time only (lockstep stays deterministic).
+            budget = params['mpc_time_budget']
+            budget = 0.5 / self.scenario.control_rate if budget is None else budget
+            self.controller.time_budget = budget if budget > 0 else None
         self.supervisor = TorqueSupervisor(self.estimate_timeout, self.fall_pitch)
         self.health = NodeHealth(self, self._status)
         self._state_check = self.health.input(topics.ESTIMATED_STATE, VectorCheck(
@@ -328,6 +336,8 @@ class ControllerNode(Node):
             'torque_limit_Nm': self.torque_limit,
             'last_sample_age_s': f'{self.supervisor.stale_for(time.monotonic()):.3f}',
         }
+        if hasattr(self.controller, 'diagnostics'):  # a law's own counters (MPC solve times)
+            values.update(self.controller.diagnostics())
         if latch.active:
             return ERROR, f'fault latched: {latch.reason}; zero torque until ~/reset', values
         return OK, '', values

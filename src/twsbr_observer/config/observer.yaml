@@ -8,7 +8,7 @@
     # rate: 200.0                            # [Hz] [1, 10000]; unset: the scenario's value
     # control:
       # model: physical                      # paper | physical; unset: the scenario's value
-      # law: coupled                         # coupled | paper | lqr; unset: the scenario's value
+      # law: coupled                         # coupled | paper | lqr | mpc; unset: the scenario's value
     # observer:
       # theta: 10.0                          # [1/s] (0, 1000]; unset: the scenario's value
       # p0: 1.0                              # (0, 100]; unset: the scenario's value
