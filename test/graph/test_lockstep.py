@@ -69,3 +69,28 @@ def test_lqr_baseline_runs_in_the_graph_like_offline(
     assert np.all(graph['alpha_hat'] == 0.0)  # the baseline has no slope estimate
     for name in ('x', 'psi', 'x_hat', 'psi_dot_hat', 'c_psi', 'c_delta'):
         np.testing.assert_allclose(graph[name], offline.column(name), rtol=0, atol=1e-6)
+
+
+@pytest.mark.ros
+def test_mpc_runs_in_the_graph_bit_for_bit_like_offline(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """``--control-law mpc``: the controller node solves the MPC (twsbr_mpc, found by the
+    core's builder) on the baseline's observer; every column equals the offline run."""
+    out = tmp_path / 'mpc'
+    cmd = [
+        sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
+        '--mode', 'lockstep', '--duration', '3', '--control-law', 'mpc',
+        '--control-torque-limit', '20', '--timeout', '60', '--no-figures', '--out', str(out),
+    ]
+    proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
+    scenario = load_scenario(
+        'paper_scenario_1', {'control.torque_limit': 20.0}
+    ).with_overrides(duration=3.0, law='mpc')
+    offline = simulate(scenario)
+    assert not offline.fell and len(graph) == len(offline.data)
+    assert np.max(np.abs(offline.column('c_left'))) == 20.0  # the limit was active
+    for name in PARITY_COLUMNS:
+        np.testing.assert_array_equal(graph[name], offline.column(name), err_msg=name)

@@ -203,3 +203,48 @@ def test_controller_split_order_and_limit_on_the_wire(context: Context) -> None:
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+@pytest.mark.parametrize('wall_time', [True, False])
+def test_mpc_solve_times_and_overrun_fallbacks_on_diagnostics(
+    context: Context, wall_time: bool
+) -> None:
+    """law mpc: solve-time percentiles on /diagnostics; a budget no solve meets makes every
+    sample an LQR fallback (counted) on wall time, and none in lockstep (sim time)."""
+    node = ControllerNode(context=context, parameter_overrides=[
+        Parameter('use_sim_time', value=not wall_time), Parameter('control.law', value='mpc'),
+        Parameter('mpc_time_budget', value=1e-9), Parameter('diagnostics_period', value=0.2)])
+    h = Harness(context, node)
+    try:
+        efforts = h.sub(JointState, topics.CONTROL_EFFORT)
+        diagnostics = h.sub(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        est, slope, ref = (h.pub(JointState, topics.ESTIMATED_STATE),
+                           h.pub(JointState, topics.ESTIMATED_SLOPE),
+                           h.pub(JointTrajectory, topics.REFERENCE))
+        assert h.spin_until(lambda: min(p.get_subscription_count() for p in (est, slope, ref))
+                            >= 1 and h.probe.count_publishers(topics.CONTROL_EFFORT) >= 1)
+        time.sleep(0.3)
+        for k in range(3):
+            ns = k * STEP_NS
+            est.publish(joint_state(ns, NAMES, (0.0, 0.05, 0.0), (0.0, 0.0, 0.0)))
+            slope.publish(joint_state(ns, ['alpha'], (0.0,), effort=(1.0,)))
+            ref.publish(reference(ns))
+            assert h.spin_until(lambda k=k: len(efforts) > k)
+        assert any(efforts[-1].effort)
+
+        def mpc_values() -> dict[str, str] | None:
+            for status in reversed(statuses_named(diagnostics, 'twsbr_controller')):
+                values = values_of(status)
+                if values.get('mpc.solves') == '3':
+                    return values
+            return None
+
+        assert h.spin_until(lambda: mpc_values() is not None)
+        values = mpc_values()
+        assert values['mpc.fallback.overrun'] == ('3' if wall_time else '0')
+        assert values['mpc.fallback.failure'] == '0'
+        solved = [s for s in statuses_named(diagnostics, 'twsbr_controller')
+                  if 'mpc.solve_us.p50' in values_of(s)]
+        assert solved and 0 < float(values_of(solved[0])['mpc.solve_us.p99']) < 1e6
+    finally:
+        h.close()

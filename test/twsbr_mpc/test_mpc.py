@@ -19,6 +19,7 @@ from twsbr_core.models import make_model
 from twsbr_core.params import ConfigError
 from twsbr_core.reference import ReferenceSample
 from twsbr_mpc.controller import BRYSON, M_WHEELS, MpcController, condensed_problem
+from twsbr_mpc.qp import REPRODUCIBLE
 from twsbr_offline.classloop import class_loop
 from twsbr_testing.scenarios import at_rest
 
@@ -158,3 +159,14 @@ def test_horizon_is_a_tunable() -> None:
         ControllerConfig(law="mpc", mpc_horizon=0)
     problem = condensed_problem(make_model("physical"), PERIOD, 10)
     assert problem.linear.shape == (20, 6)
+
+
+def test_the_same_run_twice_gives_the_same_torques_bit_for_bit() -> None:
+    """No state leaks between solves or controllers, and ProxQP is its baseline build (whose
+    result does not depend on memory addresses: twsbr_mpc.qp), so the graph can equal the
+    offline run bit for bit."""
+    assert REPRODUCIBLE
+    scenario = at_rest("mpc", 0.3, 20.0, duration=1.5)
+    first, _ = class_loop(scenario)
+    second, _ = class_loop(scenario)
+    assert np.array_equal(first, second, equal_nan=True)

@@ -17,8 +17,9 @@ the discrete LQR's, w_0 = -K_d e_0, K_d = (R_w + B_w' P B_w)^-1 B_w' P A_d.
 
 Condensed (E = Phi e_0 + Gamma W, W the N stacked inputs): 1/2 W' H W + g' W with
 H = Gamma' Qbar Gamma + Rbar constant and g = F e_0, F = Gamma' Qbar Phi, so per sample only g
-changes. ProxQP (proxsuite, dense backend, box constraints) solves it, warm-started from the
-previous solution shifted by one step. A failed solve (not converged within
+changes. ProxQP (proxsuite's baseline build, :mod:`twsbr_mpc.qp`: reproducible to the bit;
+dense backend, box constraints) solves it, warm-started from the previous solution shifted by
+one step. A failed solve (not converged within
 :data:`MAX_ITERATIONS`, or a non-finite answer) and, when a time budget is set (real time
 only), a solve that took longer than the budget give the discrete LQR command clipped to the
 box instead, and are counted (:class:`MpcStatistics`).
@@ -37,7 +38,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from proxsuite import proxqp
 from scipy.linalg import expm, solve_discrete_are
 
 from twsbr_core.baseline import LqrWeights, linearize_at_upright
@@ -45,6 +45,8 @@ from twsbr_core.control import Command, ControllerConfig, limited_command
 from twsbr_core.models import PlantModel, make_model
 from twsbr_core.reference import ReferenceSample
 from twsbr_core.timebase import period_ns, time_from_ns
+
+from .qp import proxqp
 
 #: (C_psi, C_delta) = M_WHEELS (C_L, C_R).
 M_WHEELS = np.array([[0.5, 0.5], [-0.5, 0.5]])
@@ -201,9 +203,11 @@ class MpcController:
         box = np.full(size, self.torque_limit)
         qp.init(self.problem.hessian, np.zeros(size), None, None, None, None, None, -box, box)
         self._qp = qp
+        self._linear_columns = [np.ascontiguousarray(c) for c in self.problem.linear.T]
+        self._gain_columns = [np.ascontiguousarray(c) for c in self.problem.lqr_gain.T]
         self._eps = eps_abs
         self._solved = proxqp.QPSolverOutput.PROXQP_SOLVED
-        self._warm = np.zeros(size)
+        self._warm = np.zeros(size)  # W of the last solve
         self._times: deque[float] = deque(maxlen=WINDOW_SAMPLES)
         self._iterations: deque[int] = deque(maxlen=WINDOW_SAMPLES)
         self.solves = self.overruns = self.failures = self.active = 0
@@ -215,7 +219,7 @@ class MpcController:
     def wheel_torques(self, error: np.ndarray) -> tuple[float, float]:
         """(C_L, C_R) [N m] within +-U for state error e_0 = x-hat - x_ref (state order, SI)."""
         limit = self.torque_limit
-        g = self.problem.linear @ error
+        g = self._product(self._linear_columns, error)
         if self.warm_start:  # shifted by one step, the last input repeated
             warm = np.concatenate([self._warm[2:], self._warm[-2:]])
         else:
@@ -228,7 +232,7 @@ class MpcController:
         self._iterations.append(iterations)
         if not solved or not np.all(np.isfinite(x)):
             self.failures += 1
-            self._warm[:] = 0.0
+            self.reset()
             return self._lqr(error)
         self._warm = np.clip(x, -limit, limit)
         if self.time_budget is not None and elapsed > self.time_budget:
@@ -240,6 +244,19 @@ class MpcController:
             self.active += 1
         return left, right
 
+    @staticmethod
+    def _product(columns: list[np.ndarray], vector: np.ndarray) -> np.ndarray:
+        """sum_j columns[j] vector[j], summed in the order of j.
+
+        Written out instead of ``matrix @ vector``, whose BLAS kernels may choose the order
+        of the sum by the operands' memory alignment: the same estimate must give the same
+        torque to the last bit in every process (the lockstep graph equals the offline run).
+        """
+        out = columns[0] * vector[0]
+        for j in range(1, len(columns)):
+            out += columns[j] * vector[j]
+        return out
+
     def _solve(self, g: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray, int, bool]:
         """(W, iterations, converged) of the QP with linear term ``g``, started at ``warm``."""
         self._qp.update(g=g)
@@ -249,7 +266,7 @@ class MpcController:
 
     def _lqr(self, error: np.ndarray) -> tuple[float, float]:
         """The fallback: the discrete LQR of the same weights, each wheel clipped to +-U."""
-        left, right = -(self.problem.lqr_gain @ error)
+        left, right = -self._product(self._gain_columns, error)
         limit = self.torque_limit
         return float(np.clip(left, -limit, limit)), float(np.clip(right, -limit, limit))
 
@@ -261,8 +278,7 @@ class MpcController:
         x, psi, delta = reference.x, reference.psi, reference.delta
         ref = np.array((x[0], psi[0], delta[0], x[1], psi[1], delta[1]))  # state order
         left, right = self.wheel_torques(np.asarray(state, dtype=float) - ref)
-        c_psi, c_delta = M_WHEELS @ (left, right)
-        return float(c_psi), float(c_delta), ()
+        return 0.5 * (left + right), 0.5 * (right - left), ()  # M_WHEELS (C_L, C_R)
 
     def compute(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
