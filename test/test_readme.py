@@ -15,3 +15,16 @@ def test_metrics_table_and_bounds_are_current():
     text = README.read_text(encoding="utf-8")
     section = text[text.index(METRICS_BEGIN) : text.index(METRICS_END) + len(METRICS_END)]
     assert section == metrics_markdown()
+
+
+def test_mpc_bench_block_renders_its_results() -> None:
+    """The bench-mpc block is bench/mpc.py's rendering of the committed bench/mpc.json."""
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("bench_mpc", README.parent / "bench" / "mpc.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    text = README.read_text(encoding="utf-8")
+    section = text[text.index(bench.BEGIN) : text.index(bench.END) + len(bench.END)]
+    assert section == bench.render(json.loads(bench.RESULTS.read_text(encoding="utf-8")))

@@ -8,51 +8,21 @@ fallback (no numba) the same logic.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
 
-from twsbr_core.loop import (
-    COLUMNS,
-    FALL_PITCH,
-    build_controller,
-    build_observer,
-    build_plant,
-    build_reference,
-    sample_row,
-)
+from twsbr_core.loop import COLUMNS
 from twsbr_core.scenario import Scenario, load_scenario
-from twsbr_core.timebase import period_ns, time_from_ns
 from twsbr_offline.batch import simulate_batch
+from twsbr_offline.classloop import class_loop as run_on_classes
 from twsbr_offline.simulation import simulate
 from twsbr_testing.scenarios import scenario_with_everything
 
 
 def class_loop(scenario: Scenario) -> np.ndarray:
     """The loop of twsbr_core.loop's docstring, one class call per step (as the nodes)."""
-    plant = build_plant(scenario)
-    observer = build_observer(scenario)
-    reference = build_reference(scenario)
-    controller = build_controller(scenario)
-    step_ns = period_ns(scenario.control_rate)
-    period = time_from_ns(step_ns)
-    n_samples = int(math.floor(scenario.duration / period + 1e-9)) + 1
-    rows = []
-    control = (0.0, 0.0)
-    for k in range(n_samples):
-        t = time_from_ns(k * step_ns)
-        plant.time = t
-        y = plant.measure(period)
-        estimate = observer.update(t, y, control)
-        ref = reference.sample(t, estimate.alpha)
-        command = controller.compute(estimate.state, estimate.alpha, ref)
-        control = (command.c_psi, command.c_delta)
-        rows.append(sample_row(t, plant.state, plant.alpha, y, estimate, ref, command))
-        if abs(plant.state[1]) > FALL_PITCH:
-            break
-        plant.advance(time_from_ns((k + 1) * step_ns) - t, command.c_left, command.c_right)
-    return np.array(rows)
+    return run_on_classes(scenario)[0]
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
