@@ -4,7 +4,7 @@ Run from the repository root, under the machine's real-time lock::
 
     flock /tmp/twsbr-rt.lock .venv/bin/python bench/mpc.py --readme README.md
 
-Runs (10 s each, 200 Hz, class-level loop of twsbr_offline.classloop): start at rest leaning
+Runs (10 s each, 200 Hz, on the classes: twsbr_core.loop.ClosedLoop): start at rest leaning
 0.3 rad, per-wheel limit 10 and 20 N m, command delay 0 and 15 ms (3 samples; a plant here
 applies each command 3 samples late, the simulator has no delay model yet), a 0.2 rad slope
 ramped in from 5 s to 6 s, measurement noise of 1e-3 rad std per sample on every channel.
@@ -33,11 +33,16 @@ from typing import Any
 
 import numpy as np
 
-from twsbr_core.loop import build_controller, build_plant
+from twsbr_core.loop import (
+    ClosedLoop,
+    build_controller,
+    build_observer,
+    build_plant,
+    build_reference,
+)
 from twsbr_core.plant import PlantSimulator
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_mpc.controller import MpcController
-from twsbr_offline.classloop import class_loop
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "mpc.json"
@@ -115,9 +120,12 @@ def run_solver(kind: type[MpcController]) -> dict[str, Any]:
             base = build_controller(scenario)
             mpc = kind(base.model, base.config, base.period)
             plant = DelayedPlant(build_plant(scenario), delay)
+            loop = ClosedLoop(plant, build_observer(scenario), build_reference(scenario), mpc,
+                              scenario.control_rate, scenario.duration)
             start = time.perf_counter()
-            rows, did_fall = class_loop(scenario, plant=plant, controller=mpc)
+            rows = loop.run()
             loop_wall += time.perf_counter() - start
+            did_fall = loop.fell
             stats = mpc.take_statistics()
             times.append(stats.solve_times)
             iterations.append(stats.iterations)
@@ -172,7 +180,7 @@ def render(results: dict[str, Any]) -> str:
         "--readme README.md`); numbers from `bench/mpc.json`._",
         "",
         f"{results['runs']} runs of {results['duration_s']:g} s at {results['rate_hz']:g} Hz "
-        "(class-level loop): 0.3 rad at rest, "
+        "(ClosedLoop, on the classes): 0.3 rad at rest, "
         "10 and 20 N m per wheel, commands 0 and 15 ms late, a 0.2 rad slope from 5 s, "
         f"1e-3 rad noise; horizon 50; {results['machine']} (shared VM: other engineers' jobs "
         "ran, so the tail is preemption as much as the solver).",

@@ -37,6 +37,7 @@ PYTHON_KEYS: dict[str, str | None] = {
     'numba': 'python3-numba',
     'tqdm': 'python3-tqdm',
     'PIL': 'python3-pil',
+    'mpl_toolkits': 'python3-matplotlib',
     'websockets': 'python3-websockets',
     'websocket': 'python3-websocket',  # websocket-client
     'mujoco': 'python3-mujoco-pip',

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-import control
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,13 +13,20 @@ from hypothesis import strategies as st
 from twsbr_core.baseline import LinearObserver
 from twsbr_core.control import ControllerConfig
 from twsbr_core.laws import provided_law
-from twsbr_core.loop import COLUMNS, build_controller, build_observer
+from twsbr_core.loop import (
+    COLUMNS,
+    ClosedLoop,
+    build_controller,
+    build_observer,
+    build_plant,
+    build_reference,
+)
 from twsbr_core.models import make_model
 from twsbr_core.params import ConfigError
 from twsbr_core.reference import ReferenceSample
+from twsbr_core.scenario import Scenario
 from twsbr_mpc.controller import BRYSON, M_WHEELS, MpcController, condensed_problem
 from twsbr_mpc.qp import REPRODUCIBLE
-from twsbr_offline.classloop import class_loop
 from twsbr_testing.scenarios import at_rest
 
 PERIOD = 0.005  # 200 Hz, the scenarios' rate
@@ -31,6 +37,37 @@ AT_REST = ReferenceSample(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
 def _mpc(limit: float, horizon: int = 50, eps_abs: float = 1e-6) -> MpcController:
     config = ControllerConfig(law="mpc", torque_limit=limit, mpc_horizon=horizon)
     return MpcController(make_model("physical"), config, PERIOD, eps_abs=eps_abs)
+
+
+def class_loop(scenario: Scenario, controller: MpcController | None = None) -> tuple:
+    """(rows, fell) of ``scenario`` on the classes (twsbr_core.loop.ClosedLoop), with
+    ``controller`` instead of the scenario's law if given."""
+    loop = ClosedLoop(
+        build_plant(scenario), build_observer(scenario), build_reference(scenario),
+        controller if controller is not None else build_controller(scenario),
+        scenario.control_rate, scenario.duration,
+    )  # fmt: skip
+    return loop.run(), loop.fell
+
+
+@functools.lru_cache(maxsize=1)
+def _discrete_lqr_gain() -> np.ndarray:
+    """K_d of the MPC's (A_d, B_w) and Bryson weights by iterating the Riccati difference
+    equation to its fixed point (independent of scipy's DARE, which the MPC's terminal cost
+    uses)."""
+    problem = _mpc(100.0, eps_abs=1e-10).problem
+    a, b = problem.ad, problem.bw
+    q = np.diag([1.0 / v**2 for v in BRYSON.state])
+    r = M_WHEELS.T @ np.diag([1.0 / v**2 for v in BRYSON.torque]) @ M_WHEELS
+    p = q.copy()
+    for _ in range(200_000):
+        gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+        nxt = q + a.T @ p @ (a - b @ gain)
+        nxt = 0.5 * (nxt + nxt.T)
+        if np.max(np.abs(nxt - p)) <= 1e-13 * np.max(np.abs(nxt)):
+            return np.linalg.solve(r + b.T @ nxt @ b, b.T @ nxt @ a)
+        p = nxt
+    raise AssertionError("the Riccati iteration did not converge")
 
 
 finite = functools.partial(st.floats, allow_nan=False, allow_infinity=False)
@@ -65,13 +102,11 @@ def test_never_exceeds_its_limits(limit: float, sequence: list, budget: float | 
 @settings(max_examples=40, deadline=None)
 @given(state=st.tuples(*(finite(-0.003, 0.003) for _ in range(6))))
 def test_equals_discrete_lqr_when_no_limit_is_active(state: tuple) -> None:
-    """Small errors at 100 N m: the first input is python-control's dlqr of the same weights
+    """Small errors at 100 N m: the first input is the discrete LQR of the same weights
     (solved to 1e-10, so it agrees to 1e-7 N m: |dw| <= |residual| / lambda_min(H))."""
     mpc = _mpc(100.0, eps_abs=1e-10)
     problem = mpc.problem
-    q = np.diag([1.0 / v**2 for v in BRYSON.state])
-    r = M_WHEELS.T @ np.diag([1.0 / v**2 for v in BRYSON.torque]) @ M_WHEELS
-    gain, _, _ = control.dlqr(problem.ad, problem.bw, q, r)
+    gain = _discrete_lqr_gain()
     wheels = -(gain @ np.array(state))
     assert np.max(np.abs(wheels)) < 100.0  # no limit active
     assert mpc.wheel_torques(np.array(state)) == pytest.approx(tuple(wheels), abs=1e-7)

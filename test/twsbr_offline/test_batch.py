@@ -12,17 +12,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from twsbr_core.loop import COLUMNS
+from twsbr_core.loop import COLUMNS, ClosedLoop
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_offline.batch import simulate_batch
-from twsbr_offline.classloop import class_loop as run_on_classes
 from twsbr_offline.simulation import simulate
 from twsbr_testing.scenarios import scenario_with_everything
 
 
 def class_loop(scenario: Scenario) -> np.ndarray:
-    """The loop of twsbr_core.loop's docstring, one class call per step (as the nodes)."""
-    return run_on_classes(scenario)[0]
+    """The loop on the classes, one class call per phase (as the nodes)."""
+    return ClosedLoop.from_scenario(scenario).run()
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:

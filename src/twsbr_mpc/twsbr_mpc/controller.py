@@ -41,7 +41,7 @@ import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
 from twsbr_core.baseline import LqrWeights, linearize_at_upright
-from twsbr_core.control import Command, ControllerConfig, limited_command
+from twsbr_core.control import Command, ControlLaw, ControllerConfig, Request, limited_command
 from twsbr_core.models import PlantModel, make_model
 from twsbr_core.reference import ReferenceSample
 from twsbr_core.timebase import period_ns, time_from_ns
@@ -158,8 +158,8 @@ class MpcStatistics:
         return out
 
 
-class MpcController:
-    """The MPC of the module docstring; the interface of the other laws.
+class MpcController(ControlLaw):
+    """The MPC of the module docstring; the interface of the other laws (:class:`ControlLaw`).
 
     Args:
         model: the controller's internal model (linearized at upright).
@@ -272,7 +272,7 @@ class MpcController:
 
     def request(
         self, state: Sequence[float], alpha_hat: float, reference: ReferenceSample
-    ) -> tuple[float, float, tuple[float, ...]]:
+    ) -> Request:
         """(C_psi, C_delta) [N m] of the first MPC input (no sliding variables)."""
         del alpha_hat  # no slope estimate, as the LQR baseline
         x, psi, delta = reference.x, reference.psi, reference.delta

@@ -80,11 +80,12 @@ from typing import Any
 
 import numpy as np
 
+from twsbr_core.control import LINEAR_OBSERVER_LAWS
+from twsbr_core.loop import COMPILED_LAWS
 from twsbr_core.params import ConfigError, RobotParameters
 from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.scenario import Scenario, load_scenario
 
-from .classloop import COMPILED_LAWS
 from .metrics import (
     TRANSIENT_S,
     final_mean_offset,
@@ -443,7 +444,7 @@ def run_metrics(result: SimulationResult) -> dict[str, Any]:
         else None
     )
     flat["torque_variation_Nm"], flat["torque_variation_Nm_per_s"] = torque_total_variation(series)
-    if fell or result.scenario.controller.law == "lqr":
+    if fell or result.scenario.controller.law in LINEAR_OBSERVER_LAWS:
         flat["alpha_final_abs_error_rad"] = flat["alpha_settle_s"] = None
     return {name: flat.get(name) for name in METRIC_COLUMNS}
 
