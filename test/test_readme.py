@@ -28,3 +28,14 @@ def test_mpc_bench_block_renders_its_results() -> None:
     text = README.read_text(encoding="utf-8")
     section = text[text.index(bench.BEGIN) : text.index(bench.END) + len(bench.END)]
     assert section == bench.render(json.loads(bench.RESULTS.read_text(encoding="utf-8")))
+
+
+def test_lean_scan_block_is_current() -> None:
+    """The lean-scan block: the physical limit computed now beside docs/lean_scan.json."""
+    import json
+
+    from twsbr_offline.lean_scan import BEGIN, END, RESULTS, render
+
+    text = README.read_text(encoding="utf-8")
+    section = text[text.index(BEGIN) : text.index(END) + len(END)]
+    assert section == render(json.loads(RESULTS.read_text(encoding="utf-8")))
