@@ -23,8 +23,8 @@ still zero, from rest at psi(0) = psi0 on flat ground:
 
 The nonlinear limit lies below the linear one (gravity's sin(psi) and g21's cos(psi) both grow
 less favourable with the lean); both ignore x, so a law that must also stay near x = 0 can get
-close to it, not beyond. :func:`physical_limits` gives the table the envelope prints beside
-each law's largest recovered lean.
+close to it, not beyond. :func:`physical_limits` gives the table;
+:mod:`twsbr_offline.lean_scan` prints it beside each law's largest balanced lean (README).
 """
 
 from __future__ import annotations
