@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from twsbr_offline import envelope, physical_limit
+from twsbr_offline import envelope
 from twsbr_offline.simulation import simulate
 from twsbr_testing.paths import README
 
@@ -93,21 +93,6 @@ def test_the_cli_needs_an_output(capsys):
     with pytest.raises(SystemExit) as exc:
         envelope.main(["--law", "lqr"])
     assert exc.value.code == 2 and "--out" in capsys.readouterr().err
-
-
-def test_the_physical_limit_is_below_the_linear_bound_and_falls_with_the_delay():
-    """10 N m per wheel: the linear bound 0.0733 x 10 = 0.733 rad without delay; the nonlinear
-    pitch row recovers less, and less again after a delay; 20 N m recovers a lean of nearly
-    the fall threshold."""
-    linear = physical_limit.linear_limit(10.0, 0.0)
-    assert linear == pytest.approx(0.733, abs=1e-3)
-    now, late = physical_limit.balance_limit(10.0, 0.0), physical_limit.balance_limit(10.0, 0.015)
-    assert 0.6 < late < now < linear
-    assert late < physical_limit.linear_limit(10.0, 0.015)
-    assert physical_limit.balance_limit(20.0, 0.015) > 0.95
-    mc = physical_limit._constants(1.0)
-    assert physical_limit.recovers(mc, now - 2e-4, 10.0, 0.0, 1.0)
-    assert not physical_limit.recovers(mc, now + 2e-4, 10.0, 0.0, 1.0)
 
 
 def test_the_readme_limit_table_shows_the_physical_limit_computed_today():

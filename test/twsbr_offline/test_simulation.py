@@ -1,12 +1,19 @@
-"""The paper's two scenarios end to end (offline), and the scenario schema's validation."""
+"""The paper's two scenarios end to end (offline), the scenario schema's validation, and the
+laws that run on the classes only (mpc): simulate, run_scenarios and the engines' refusals."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
+from twsbr_core.loop import ClosedLoop
+from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario
+from twsbr_offline.batch import simulate_batch
 from twsbr_offline.metrics import SCENARIO_1_BOUNDS, result_metrics, result_series, run_verdict
-from twsbr_offline.simulation import simulate
+from twsbr_offline.montecarlo import main as montecarlo_main
+from twsbr_offline.simulation import run_scenarios, simulate
+from twsbr_testing.scenarios import at_rest
 
 
 @pytest.mark.parametrize("plant", ["physical", "paper"])
@@ -48,3 +55,39 @@ def test_paper_law_falls_in_scenario_1(plant):
     result = simulate(scenario)
     assert result.fell
     assert result.sim_seconds < 5.0
+
+
+def test_simulate_runs_mpc_on_the_classes() -> None:
+    """The MPC (not a kernel) runs through ClosedLoop: the same rows as that loop, with
+    progress reported."""
+    scenario = at_rest("mpc", 0.2, 20.0, duration=1.0)
+    fractions: list[float] = []
+    result = simulate(scenario, fractions.append)
+    assert len(result.data) == 201 and not result.fell
+    assert np.array_equal(result.data, ClosedLoop.from_scenario(scenario).run(), equal_nan=True)
+    assert 90 <= len(fractions) <= 110 and fractions == sorted(fractions) and fractions[-1] == 1.0
+
+
+def test_run_scenarios_keeps_order_and_equals_the_runs_one_by_one() -> None:
+    scenarios = [at_rest("mpc", psi, 20.0, duration=0.5) for psi in (0.1, -0.2, 0.3)]
+    scenarios.append(scenarios[0].with_overrides(law="lqr"))  # a compiled law too
+    parallel = run_scenarios(scenarios, processes=2)
+    assert [r.scenario for r in parallel] == scenarios
+    for result, scenario in zip(parallel, scenarios):
+        assert np.array_equal(result.data, simulate(scenario).data, equal_nan=True)
+    assert not np.array_equal(parallel[0].data, parallel[3].data, equal_nan=True)
+    with pytest.raises(ValueError, match="processes"):
+        run_scenarios(scenarios, processes=0)
+
+
+def test_the_compiled_engines_refuse_a_law_they_cannot_run(capsys: pytest.CaptureFixture) -> None:
+    scenario = at_rest("mpc", 0.1, 20.0)
+    with pytest.raises(ConfigError, match=r"\['mpc'\] cannot run in the compiled batch"):
+        next(simulate_batch([scenario]))
+    with pytest.raises(ValueError, match="MpcController has no compiled coding"):
+        ClosedLoop.from_scenario(scenario).compiled()
+    code = montecarlo_main(["--scenario", "paper_scenario_1", "--control-law", "mpc",
+                            "--n", "2", "--out", "/nonexistent/never"])
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--control-law mpc" in err

@@ -430,6 +430,16 @@ def test_scenario_table_of_scenario_2_and_overrides() -> None:
     assert missing is None and 'unknown scenario' in why and '--scenario' in why
 
 
+def test_scenario_table_of_the_mpc_baseline() -> None:
+    """mpc: its horizon instead of the sliding-mode gains, and the baseline's observer."""
+    scenario = load_scenario('paper_scenario_1', {'control.mpc_horizon': 30}).with_overrides(
+        law='mpc')
+    rows = {(g, k): v for g, k, v in scenario_rows(scenario)}
+    assert rows[('law', 'MPC horizon')] == '30 samples'
+    assert ('law', 'k, epsilon, beta, lambda') not in rows
+    assert 'observer (7) settings are not used' in rows[('observer', 'observer')]
+
+
 def test_envelope_keeps_every_peak() -> None:
     t = np.linspace(0.0, 10.0, 100_001)
     y = np.sin(7 * t)

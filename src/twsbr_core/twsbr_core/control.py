@@ -33,7 +33,9 @@ from .prolongation import PROLONGATION_BOUNDS, ProlongationBounds
 from .reference import ReferenceSample
 from .timebase import ns_from_time
 
-LAWS = ("robust", "coupled", "paper", "lqr")
+LAWS = ("robust", "coupled", "paper", "lqr", "mpc")
+#: Laws that estimate with the LQR baseline's linear observer (no slope estimate).
+LINEAR_OBSERVER_LAWS = ("lqr", "mpc")
 ALLOCATIONS = ("balance_first", "per_wheel")
 #: Longest RK4 step [s] of the prediction over the expected delay.
 PREDICTION_STEP = 1e-3
@@ -87,8 +89,9 @@ class ControllerConfig:
 
     Attributes:
         law: ``'robust'`` (default: the robust coupled law), ``'coupled'`` (balances with
-            torque to spare), ``'paper'`` (eq. (21) with (45)) or ``'lqr'`` (the baseline of
-            :mod:`twsbr_core.baseline`: LQR + linear observer, no slope).
+            torque to spare), ``'paper'`` (eq. (21) with (45)), ``'lqr'`` (the baseline of
+            :mod:`twsbr_core.baseline`: LQR + linear observer, no slope) or ``'mpc'``
+            (constrained MPC with the same observer, package ``twsbr_mpc``).
         k: reaching gain k of (21) (paper: 16).
         epsilon: boundary-layer width eps of (21) (paper: 0.1).
         beta: linear reaching gain beta of (21) [1/s] (paper: 10).
@@ -109,6 +112,7 @@ class ControllerConfig:
             balance-first for the robust law, per wheel for the others (:attr:`balance_first`).
         expected_delay: [s] the loop delay the controller and the observer assume: the
             command computed at t_k acts from t_k + expected_delay (0: at once).
+        mpc_horizon: prediction horizon N of the MPC [samples].
         bounds: the Lipschitz prolongation used inside F-tilde and G-tilde.
     """
 
@@ -126,6 +130,7 @@ class ControllerConfig:
     gain_floor: float = 0.05
     allocation: str | None = None
     expected_delay: float = 0.0
+    mpc_horizon: int = 50
     bounds: ProlongationBounds = field(default_factory=ProlongationBounds)
 
     def __post_init__(self) -> None:
@@ -149,6 +154,9 @@ class ControllerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and ok):
                 raise ValueError(f"controller '{name}' is out of range, got {value!r}")
+        horizon = self.mpc_horizon
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ValueError(f"controller 'mpc_horizon' must be an integer >= 1, got {horizon!r}")
         poles = tuple(float(p) for p in self.sliding_poles)
         if len(poles) != 3 or not all(math.isfinite(p) and p < 0 for p in poles):
             raise ValueError("controller 'sliding_poles' must be 3 finite negative numbers")

@@ -64,16 +64,28 @@ import numpy as np
 from . import kernels
 from .baseline import LINEAR_OBSERVER, LQR, LinearObserver, LqrController
 from .commands import COMMAND_QUEUE
-from .control import PREDICTION, SLIDING_MODE, Command, ControlLaw, SlidingModeController
+from .control import (
+    LINEAR_OBSERVER_LAWS,
+    PREDICTION,
+    SLIDING_MODE,
+    Command,
+    ControlLaw,
+    SlidingModeController,
+)
 from .disturbance_observer import DISTURBANCE_OBSERVER, DisturbanceObserver
 from .kernels import FALL_PITCH as FALL_PITCH  # the fall rule, re-exported with the loop
 from .kernels import fallen as fallen
+from .laws import PROVIDERS, provided_law
 from .models import make_model
 from .observer import ADAPTIVE_OBSERVER, SAMPLING, AdaptiveObserver, Estimate
 from .plant import PLANT, Disturbance, MeasurementNoise, PlantSimulator
 from .reference import REFERENCE, ReferenceGenerator, ReferenceSample
 from .scenario import Scenario
 from .timebase import NS_PER_S, period_ns, sample_count, time_from_ns
+
+#: Laws :func:`compiled_step` runs (kernels); the others (``mpc``: a QP solver called from
+#: Python) run on the classes only (:class:`ClosedLoop`).
+COMPILED_LAWS = ("coupled", "paper", "lqr")
 
 #: Columns of the time series, in order. Units: SI (m, rad, m/s, rad/s, N m).
 COLUMNS = (
@@ -109,12 +121,12 @@ def build_plant(scenario: Scenario, kind: type[PlantSimulator] = PlantSimulator)
 
 
 def build_observer(scenario: Scenario) -> AdaptiveObserver | LinearObserver | DisturbanceObserver:
-    """Observer (7), the baseline's linear observer when the law is ``lqr``, or (7) with the
-    disturbance model when ``observer.disturbance_model`` names frequencies; (7) and the linear
-    observer with the controller's expected delay (their command queue)."""
+    """Observer (7), the baseline's linear observer when the law is ``lqr`` or ``mpc``, or (7)
+    with the disturbance model when ``observer.disturbance_model`` names frequencies; (7) and
+    the linear observer with the controller's expected delay (their command queue)."""
     model = make_model(scenario.control_model, scenario.robot)
     delay = scenario.controller.expected_delay
-    if scenario.controller.law == "lqr":
+    if scenario.controller.law in LINEAR_OBSERVER_LAWS:
         return LinearObserver(model, scenario.observer, expected_delay=delay)
     if scenario.disturbance_model.active:  # no command queue: the scenario refuses a delay
         return DisturbanceObserver(model, scenario.observer, scenario.disturbance_model)
@@ -133,8 +145,11 @@ def build_reference(scenario: Scenario) -> ReferenceGenerator:
     )
 
 
-def build_controller(scenario: Scenario) -> SlidingModeController | LqrController:
-    """The scenario's law: sliding mode (robust, coupled or paper), or the LQR baseline."""
+def build_controller(scenario: Scenario) -> ControlLaw:
+    """The scenario's law: sliding mode (robust, coupled or paper), the LQR baseline, or a law
+    another package provides (``mpc``: :mod:`twsbr_core.laws`)."""
+    if scenario.controller.law in PROVIDERS:
+        return provided_law(scenario.controller.law)(scenario)
     model = make_model(scenario.control_model, scenario.robot)
     if scenario.controller.law == "lqr":
         return LqrController(model, scenario.controller)
@@ -329,12 +344,16 @@ class ClosedLoop:
         (drawn from the plant's generator, so step the compiled robot, not this loop).
 
         Raises:
-            ValueError: after a sample has run, on another plant, or for an LQR controller
-                with observer (7) (or the other way round).
+            ValueError: after a sample has run, on another plant, for a law outside
+                :data:`COMPILED_LAWS`, or for an LQR controller with observer (7) (or the
+                other way round).
         """
         plant, observer, controller = self.plant, self.observer, self.controller
         if self.k != 0 or not isinstance(plant, PlantSimulator):
             raise ValueError("only a fresh loop on a PlantSimulator can be compiled")
+        if not isinstance(controller, (SlidingModeController, LqrController)):
+            raise ValueError(f"{type(controller).__name__} has no compiled coding "
+                             f"(compiled laws: {', '.join(COMPILED_LAWS)})")
         baseline = isinstance(observer, LinearObserver)
         if baseline != isinstance(controller, LqrController):
             raise ValueError("the LQR baseline needs both its observer and its controller")

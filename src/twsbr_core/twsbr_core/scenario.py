@@ -91,6 +91,11 @@ class Scenario:
                 "'observer.disturbance_model' has no command queue: it cannot be combined with "
                 "'control.expected_delay'"
             )
+        if self.controller.law == "mpc" and self.controller.expected_delay:
+            raise ConfigError(
+                "'control.expected_delay' is not supported by the mpc law (it predicts over its "
+                "horizon from the estimate, not over the delay)"
+            )
         if self.actuator.torque_limit is None:  # the motors: unset, the controller's limit
             actuator = dataclasses.replace(self.actuator, torque_limit=self.controller.torque_limit)
             object.__setattr__(self, "actuator", actuator)

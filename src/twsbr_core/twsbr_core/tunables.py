@@ -459,8 +459,9 @@ _ROWS: list[Tunable] = [
             choices=tuple(sorted(MODELS)), field="control_model"),
     Tunable("control.law", STR, "", "Control law: robust (default: the coupled law within the "
             "torque it has, balance first, optionally delay-compensated), coupled (balances "
-            "with torque to spare), paper ((21) with (45)) or lqr (LQR + linear observer, no "
-            "slope estimate).", choices=LAWS, field="controller.law"),
+            "with torque to spare), paper ((21) with (45)), lqr (LQR + linear observer, no "
+            "slope estimate) or mpc (constrained MPC, package twsbr_mpc, with the lqr "
+            "observer).", choices=LAWS, field="controller.law"),
     Tunable("control.k", FLOAT, "N m", "Reaching gain k of (21).", positive(1e4),
             field="controller.k"),
     Tunable("control.epsilon", FLOAT, "", "Boundary-layer width eps of (21).", positive(100.0),
@@ -500,6 +501,8 @@ _ROWS: list[Tunable] = [
             "commands as they act, the law runs on the estimate predicted to the time its "
             "command acts, the reference is that time's (0: none).", closed(0.0, 0.25),
             field="controller.expected_delay"),
+    Tunable("control.mpc_horizon", INT, "samples", "MPC: prediction horizon N (control "
+            "periods).", closed(1, 500), field="controller.mpc_horizon"),
     Tunable("control.psi_reference", STR, "", "psi_ref from alpha-hat: exact (equilibrium of "
             "the internal model) or paper (eq. 18).", choices=PSI_REFERENCE_MODES,
             field="psi_reference"),
@@ -634,6 +637,10 @@ _ROWS: list[Tunable] = [
     Tunable("estimate_timeout", FLOAT, _S, "Latch a fault (zero torque) when control samples "
             "are more than this far apart: in sample time (stamps) in both modes and, on wall "
             "time only, since the last one (0: off).", _ANY_TIMEOUT, default=0.5),
+    Tunable("mpc_time_budget", FLOAT, _S, "MPC, wall time only: a solve longer than this is "
+            "answered by the LQR command instead and counted (0: no budget; lockstep never "
+            "replaces, so it stays deterministic).", closed(0.0, 1.0), default=UNSET,
+            unset="half the control period"),
     Tunable("fall_pitch", FLOAT, "rad", "Latch a fault (zero torque) when |psi-hat| exceeds "
             "this (the robot fell).", closed(0.01, math.pi), default=1.0),
 ]

@@ -27,6 +27,7 @@ from twsbr_core import kernels as kn
 from twsbr_core.devices import NOISE_COLUMNS
 from twsbr_core.loop import (
     COLUMNS,
+    COMPILED_LAWS,
     ClosedLoop,
     CompiledRobot,
     RobotTables,
@@ -36,6 +37,7 @@ from twsbr_core.loop import (
     build_reference,
     run_compiled,
 )
+from twsbr_core.params import ConfigError
 from twsbr_core.plant import SINUSOID, SLOPE_CHANGE
 from twsbr_core.reference import MOVE
 from twsbr_core.scenario import Scenario
@@ -171,6 +173,10 @@ def simulate_batch(
     called between them. A result's ``wall_seconds`` is its chunk's wall time divided by the
     chunk's size (the cost per robot).
     """
+    laws = {s.controller.law for s in scenarios} - set(COMPILED_LAWS)
+    if laws:
+        raise ConfigError(f"control law(s) {sorted(laws)} cannot run in the compiled batch "
+                          "engine: use twsbr_offline.simulation.run_scenarios")
     total = len(scenarios)
     if total == 0:
         return

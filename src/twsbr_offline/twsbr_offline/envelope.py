@@ -40,6 +40,7 @@ import numpy as np
 from twsbr_core.control import ControllerConfig
 from twsbr_core.devices import ActuatorConfig, SensorConfig
 from twsbr_core.kernels import FALL_PITCH
+from twsbr_core.models import make_model
 from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.scenario import Scenario
 
@@ -267,9 +268,10 @@ def largest_lean(outcomes: Sequence[Outcome], torque_limit: float, delay: float)
 
 def limit_prefix(torque_limit: float, delay: float) -> str:
     """A row's start in the limit table: U, delay and the physical bounds (nonlinear, linear)."""
-    balance = physical_limit.balance_limit(torque_limit, delay)
+    plant = make_model("physical")
+    balance = physical_limit.balance_limit(plant, torque_limit, delay)
     bound = f"{balance:.3f}" if balance < FALL_PITCH else f">= {FALL_PITCH:g} (fall threshold)"
-    linear = physical_limit.linear_limit(torque_limit, delay)
+    linear, _ = physical_limit.linear_limit(plant, torque_limit, delay)
     return f"| {torque_limit:g} | {delay * 1e3:g} | {bound} | {linear:.3f} |"
 
 

@@ -80,6 +80,8 @@ from typing import Any
 
 import numpy as np
 
+from twsbr_core.control import LINEAR_OBSERVER_LAWS
+from twsbr_core.loop import COMPILED_LAWS
 from twsbr_core.params import ConfigError, RobotParameters
 from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.scenario import Scenario, load_scenario
@@ -442,7 +444,7 @@ def run_metrics(result: SimulationResult) -> dict[str, Any]:
         else None
     )
     flat["torque_variation_Nm"], flat["torque_variation_Nm_per_s"] = torque_total_variation(series)
-    if fell or result.scenario.controller.law == "lqr":
+    if fell or result.scenario.controller.law in LINEAR_OBSERVER_LAWS:
         flat["alpha_final_abs_error_rad"] = flat["alpha_settle_s"] = None
     return {name: flat.get(name) for name in METRIC_COLUMNS}
 
@@ -714,6 +716,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         specs = parse_specs(args.vary if args.vary else DEFAULT_VARY)
         base = load_scenario(args.scenario, scenario_overrides(args))
+        if base.controller.law not in COMPILED_LAWS:
+            raise ConfigError(f"--control-law {base.controller.law}: the Monte Carlo runs on "
+                              f"the compiled batch engine, which runs {list(COMPILED_LAWS)}")
         sample_draws(specs, args.seed, args.n)  # domain errors before any simulation
     except ConfigError as exc:
         return _error(str(exc))

@@ -14,6 +14,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from twsbr_core.control import LINEAR_OBSERVER_LAWS
 from twsbr_core.loop import FALL_PITCH
 from twsbr_core.params import ConfigError
 from twsbr_core.plant import Sinusoid
@@ -114,7 +115,9 @@ def scenario_rows(scenario: Scenario) -> list[Row]:
          _vector(scenario.initial_state, '(SI)')),
         ('law', 'control law', ctrl.law),
     ]
-    if ctrl.law != 'lqr':
+    if ctrl.law == 'mpc':
+        rows.append(('law', 'MPC horizon', f'{ctrl.mpc_horizon} samples'))
+    elif ctrl.law != 'lqr':
         rows += [
             ('law', 'k, epsilon, beta, lambda',
              f'{ctrl.k:g}, {ctrl.epsilon:g}, {ctrl.beta:g}, {ctrl.lam:g} 1/s'),
@@ -144,7 +147,7 @@ def scenario_rows(scenario: Scenario) -> list[Row]:
          (f'white, power {scenario.noise_power:g} (variance power / period), '
           f'seed {scenario.noise_seed}') if scenario.noise_power > 0 else 'none'),
     ]
-    if ctrl.law == 'lqr':
+    if ctrl.law in LINEAR_OBSERVER_LAWS:
         rows.append(('observer', 'observer', 'the LQR baseline\'s linear (Luenberger) observer, '
                      'no slope estimate; the observer (7) settings are not used'))
         return rows
