@@ -10,6 +10,8 @@ CLOCK = '/clock'
 MEASURED_POSITIONS = 'measured_positions'
 GROUND_TRUTH_STATE = 'ground_truth/state'
 GROUND_TRUTH_SLOPE = 'ground_truth/slope'
+#: The wheel torques [C_L, C_R] the plant integrated over [t_k, t_{k+1}], stamped t_k.
+GROUND_TRUTH_EFFORT = 'ground_truth/effort'
 ESTIMATED_STATE = 'estimated_state'
 ESTIMATED_SLOPE = 'estimated_slope'
 REFERENCE = 'reference'

@@ -66,3 +66,62 @@ class Harness:
         self.executor.shutdown()
         self.node.destroy_node()
         self.probe.destroy_node()
+
+
+class FakeLoop(Node):
+    """The endpoints of observer, reference and controller (and, with ``adapter``, of the
+    ros2_control adapter) that a plant driver's start-up barrier counts, and a stand-in for
+    the loop: while ``answering``, each measurement (``measured_positions``, or with
+    ``adapter`` the ``/joint_states``) is answered with ``control_effort`` stamped like it
+    (unless ``answer_effort`` is false) and then ``command`` on the plant's command topic.
+    """
+
+    def __init__(self, context: Context, *, command=(4.0, -1.0), adapter: bool = False,
+                 commands_topic: str = "/effort_controller/commands") -> None:
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import JointTrajectory
+
+        super().__init__("fake_loop", context=context)
+        self.command = list(command)
+        self.answering = False
+        self.answer_effort = True
+        self.measurements: list[int] = []  # stamps [ns] seen
+        q = DATA_QOS
+        sub = self.create_subscription
+        cmd_type = Float64MultiArray
+        measured = "/joint_states" if adapter else topics.MEASURED_POSITIONS
+        sub(JointState, measured, self._on_measurement, q)
+        if adapter:
+            from sensor_msgs.msg import Imu
+
+            sub(Imu, "imu", lambda m: None, q)
+            sub(cmd_type, topics.WHEEL_EFFORT_COMMANDS, lambda m: None, q)  # the adapter's
+            sub(JointState, topics.CONTROL_EFFORT, lambda m: None, q)  # the adapter's gate
+            sub(JointState, topics.MEASURED_POSITIONS, lambda m: None, q)
+            self.create_publisher(JointState, topics.MEASURED_POSITIONS, q)
+            self._command_pub = self.create_publisher(cmd_type, commands_topic, q)
+        sub(JointState, topics.CONTROL_EFFORT, lambda m: None, q)  # the observer's
+        sub(JointState, topics.ESTIMATED_STATE, lambda m: None, q)  # the controller's
+        sub(JointState, topics.ESTIMATED_SLOPE, lambda m: None, q)  # the reference's
+        sub(JointState, topics.ESTIMATED_SLOPE, lambda m: None, q)  # the controller's
+        sub(JointTrajectory, topics.REFERENCE, lambda m: None, q)
+        self.create_publisher(JointState, topics.ESTIMATED_STATE, q)
+        self.create_publisher(JointTrajectory, topics.REFERENCE, q)
+        self._effort_pub = self.create_publisher(JointState, topics.CONTROL_EFFORT, q)
+        wheel_pub = self.create_publisher(cmd_type, topics.WHEEL_EFFORT_COMMANDS, q)
+        if not adapter:
+            self._command_pub = wheel_pub
+        self._cmd_type = cmd_type
+
+    def _on_measurement(self, msg: JointState) -> None:
+        from twsbr_common.runtime import stamp_ns
+
+        ns = stamp_ns(msg.header.stamp)
+        self.measurements.append(ns)
+        if not self.answering:
+            return
+        if self.answer_effort:
+            self._effort_pub.publish(joint_state(
+                ns, ["psi", "delta", "left_wheel_joint", "right_wheel_joint"],
+                effort=[0.0, 0.0, *self.command]))
+        self._command_pub.publish(self._cmd_type(data=list(self.command)))
