@@ -60,11 +60,11 @@ def test_lockstep_sim_does_not_subscribe_to_its_own_clock(context: Context) -> N
     node = SimNode(context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
     try:
         assert _clock_subscriptions(node) == 0
-        node._sample()
+        node.measure_sample()
         assert node.get_clock().now().nanoseconds == 0
         node.k = 3
-        node._sample()
-        assert node.get_clock().now().nanoseconds == 3 * node._step_ns
+        node.measure_sample()
+        assert node.get_clock().now().nanoseconds == 3 * node.step_ns
     finally:
         node.destroy_node()
 

@@ -11,11 +11,14 @@ import math
 import pytest
 from rclpy.context import Context
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from twsbr_common import topics
+from twsbr_common.runtime import stamp_ns
+from twsbr_core.scenario import load_scenario
 from twsbr_sim.sim_node import SimNode
-from twsbr_testing.nodes import Harness
+from twsbr_testing.nodes import FakeLoop, Harness
 
 pytestmark = pytest.mark.ros
 
@@ -38,16 +41,16 @@ def test_sim_clamps_over_limit_commands_rejects_garbage_and_zeroes_after_hold_ti
         cmd = h.pub(Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS)
         assert h.spin_until(lambda: cmd.get_subscription_count() >= 1 and node.k > 0)
         cmd.publish(Float64MultiArray(data=[35.0, -3.0]))
-        assert h.spin_until(lambda: node._held != (0.0, 0.0))
-        assert node._held == (20.0, -3.0) and node._limited.count == 1
+        assert h.spin_until(lambda: node.held != (0.0, 0.0))
+        assert node.held == (20.0, -3.0) and node._limited.count == 1
         for bad in ([math.nan, 0.0], [1.0, 2.0, 3.0], [1e9, 0.0]):
             cmd.publish(Float64MultiArray(data=bad))
         assert h.spin_until(lambda: node._command_check.rejected_total >= 3)
         assert dict(node._command_check.rejected) == {
             "non_finite": 1, "length": 1, "magnitude": 1
         }  # fmt: skip
-        assert node._held == (20.0, -3.0)
-        assert h.spin_until(lambda: node._held == (0.0, 0.0), timeout=2.0)  # hold timeout
+        assert node.held == (20.0, -3.0)
+        assert h.spin_until(lambda: node.held == (0.0, 0.0), timeout=2.0)  # hold timeout
         assert node.hold_timeouts == 1 and node.max_applied == 20.0
     finally:
         h.close()
@@ -56,3 +59,35 @@ def test_sim_clamps_over_limit_commands_rejects_garbage_and_zeroes_after_hold_ti
 def test_sim_rejects_unknown_mode(context: Context) -> None:
     with pytest.raises(ValueError, match='mode'):
         SimNode(context=context, parameter_overrides=[Parameter('mode', value='fast')])
+
+
+def test_realtime_sim_holds_the_plant_until_the_loop_answers_sample_0(context: Context) -> None:
+    """Real time: sample 0 goes out again and again with the plant held (not integrated, no
+    torque) until control_effort stamped t_0 comes back and then a wheel command; the first
+    step is integrated under that command."""
+    node = SimNode(context=context, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("exit_at_end", value=False),
+    ])
+    loop = FakeLoop(context, command=(4.0, -1.0))
+    h = Harness(context, node)
+    h.executor.add_node(loop)
+    try:
+        truth = h.sub(JointState, topics.GROUND_TRUTH_STATE)
+        applied = h.sub(JointState, topics.GROUND_TRUTH_EFFORT)
+        assert h.spin_until(lambda: len(loop.measurements) >= 3)  # barrier passed, priming
+        loop.answering, loop.answer_effort = True, False  # commands, but no control_effort
+        h.spin_until(lambda: False, timeout=0.6)
+        assert node.k == 0 and not applied and set(loop.measurements) == {0}
+        assert {stamp_ns(m.header.stamp) for m in truth} == {0}
+        psi0 = load_scenario("paper_scenario_1").initial_state[1]
+        assert all(m.position[1] == psi0 for m in truth)  # held at the initial state
+        assert "control_effort stamped for sample 0" in node.driver_values()["waiting_for"]
+        loop.answer_effort = True
+        assert h.spin_until(lambda: len(applied) >= 3)
+        assert stamp_ns(applied[0].header.stamp) == 0
+        assert list(applied[0].effort) == [4.0, -1.0]  # the command for sample 0, from t_0
+        assert list(applied[0].name) == ["left_wheel_joint", "right_wheel_joint"]
+        assert node.logic.phase.value == "running" and node.k >= 3
+    finally:
+        loop.destroy_node()
+        h.close()
