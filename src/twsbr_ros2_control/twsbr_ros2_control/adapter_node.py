@@ -29,6 +29,14 @@ with a pitch one sample old, uncorrected, puts R psi' T of error into x and a sa
 into psi, which was enough to make the MuJoCo robot fall in real time. Default: exact with
 ``use_sim_time``, latest otherwise.
 
+Start-up (wall time only): the adapter cannot hold a real robot, so it forwards zero effort
+until the loop is closed, i.e. until a ``control_effort`` comes back stamped with one of the
+measurements it published (measurement -> observer -> reference -> controller matched end to
+end, whatever the start order). A wheel command that arrives before that is kept back for at
+most 50 ms: forwarded as it is when the ``control_effort`` of the same controller output
+closes the loop, else as zeros (:class:`twsbr_common.driver_logic.LoopGate`). The reason is
+logged (throttled) while waiting.
+
 Safety (wall time only): with no ``wheel_effort_commands`` for ``command_timeout`` seconds the
 adapter commands zero efforts once per outage (an effort controller holds its last command
 forever). Every command is forwarded one-to-one (an invalid one as zeros), so lockstep
@@ -51,6 +59,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from twsbr_common import topics
+from twsbr_common.driver_logic import LoopGate
 from twsbr_common.health import OK, WARN, NodeHealth, TorqueClamp
 from twsbr_common.params import declare
 from twsbr_common.runtime import DATA_QOS, run_node, stamp_ns, use_sim_time
@@ -61,7 +70,7 @@ from .kinematics import Odometry, WheelGeometry, joint_indices
 
 PAIRINGS = ('exact', 'latest')
 SENSOR_QOS_CHOICES = ('reliable', 'best_effort')
-#: Period [s] of the steady-clock command watchdog.
+#: Period [s] of the steady-clock command watchdog (and of the start-up gate's check).
 WATCHDOG_PERIOD_S = 0.05
 #: Unpaired exact-pairing messages kept (older stamps are dropped).
 MAX_PENDING = 50
@@ -186,7 +195,14 @@ class AdapterNode(Node):
         self.measurements_rejected = 0  # joint_states / imu pairs that gave no measurement
         self._last_command_wall: float | None = None
         self._zeroed = False
-        if not use_sim_time(self) and self.command_timeout > 0:
+        # Wall time: zero effort until the loop is closed (lockstep plants hold themselves).
+        self._gate = None if use_sim_time(self) else LoopGate(hold=WATCHDOG_PERIOD_S)
+        self._answer_sub = None
+        if self._gate is not None:
+            self._answer_check = self.health.input(topics.CONTROL_EFFORT, VectorCheck(
+                ('psi', 'delta'), 4, (EFFORT_LIMIT,) * 4))
+            self._answer_sub = self.create_subscription(
+                JointState, topics.CONTROL_EFFORT, self._on_control_effort, DATA_QOS)
             self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady)
         self.get_logger().info(
             f'wheels {self._state_names} (signs {self.geometry.left_sign:+g}, '
@@ -277,6 +293,8 @@ class AdapterNode(Node):
         else:
             msg.velocity = []
         self._meas_pub.publish(msg)
+        if self._gate is not None:
+            self._gate.measured(stamp_ns(msg.header.stamp))
 
     # ------------------------------------------------------------------------------------
     # Commands.
@@ -289,15 +307,46 @@ class AdapterNode(Node):
         self._cmd_pub.publish(self._cmd_msg)
 
     def _on_wheel_command(self, msg: Float64MultiArray) -> None:
-        self._last_command_wall = time.monotonic()
+        now = time.monotonic()
+        self._last_command_wall = now
         self._zeroed = False
         try:
             data = self._command_check.check(msg.data)
+            command = self._limited(data[self._left], data[self._right])
         except RejectedInput as exc:
             self.health.rejected(topics.WHEEL_EFFORT_COMMANDS, exc)
-            self._publish_efforts(0.0, 0.0)  # forwarded one-to-one all the same
+            command = (0.0, 0.0)  # forwarded one-to-one all the same
+        if self._gate is None:
+            self._publish_efforts(*command)
             return
-        self._publish_efforts(*self._limited(data[self._left], data[self._right]))
+        for out in self._gate.command(now, command):
+            self._publish_efforts(*out)
+        if not self._gate.closed:
+            self.get_logger().info(
+                'loop not closed yet: forwarding zero effort until a control_effort stamped '
+                f'with one of our measurements comes back ({self._gate.zeroed} zeroed so far)',
+                throttle_duration_sec=5.0, throttle_time_source_type=self._steady,
+            )
+
+    def _on_control_effort(self, msg: JointState) -> None:
+        """Wall time, until the loop is closed: is this the answer to one of ours?"""
+        try:
+            self._answer_check.check(msg.effort, msg.name[:2])
+        except RejectedInput as exc:
+            self.health.rejected(topics.CONTROL_EFFORT, exc)
+            return
+        gate = self._gate
+        if gate is None or gate.closed:
+            return
+        for out in gate.answer(stamp_ns(msg.header.stamp)):
+            self._publish_efforts(*out)
+        if gate.closed:
+            self.get_logger().info(
+                'loop closed: control_effort for one of our measurements came back; '
+                f'forwarding wheel_effort_commands ({gate.zeroed} zeroed before)')
+            if self._answer_sub is not None:
+                self.destroy_subscription(self._answer_sub)
+                self._answer_sub = None
 
     def _status(self) -> tuple[bytes, str, dict[str, object]]:
         last = self._last_command_wall
@@ -308,13 +357,23 @@ class AdapterNode(Node):
             'command_age_s': 'inf' if last is None else f'{time.monotonic() - last:.3f}',
             'zeroed_by_timeout': self._zeroed,
         }
+        if self._gate is not None:
+            values['loop_closed'] = self._gate.closed
+            values['zeroed_before_loop_closed'] = self._gate.zeroed
+            if not self._gate.closed:
+                return WARN, 'loop not closed yet: zero effort', values
         if self._zeroed:
             return WARN, f'no command for > {self.command_timeout:g} s: zero effort', values
         return OK, '', values
 
     def _on_watchdog(self) -> None:
+        now = time.monotonic()
+        if self._gate is not None:
+            for out in self._gate.tick(now):
+                self._publish_efforts(*out)
         last = self._last_command_wall
-        if last is None or self._zeroed or time.monotonic() - last < self.command_timeout:
+        if (self.command_timeout <= 0 or last is None or self._zeroed
+                or now - last < self.command_timeout):
             return
         self.get_logger().warning(
             f'no wheel_effort_commands for {self.command_timeout:g} s; commanding zero effort',
