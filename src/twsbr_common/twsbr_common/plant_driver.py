@@ -338,16 +338,19 @@ class PlantDriver(Node):
         self.publish_measurement()
 
     def _advance(self, command: Command) -> None:
-        """Integrate [t_k, t_{k+1}] under ``command``, then measure sample k + 1."""
+        """Integrate [t_k, t_{k+1}] under ``command``, measure sample k + 1 and publish it,
+        then ``ground_truth/effort`` of the step (after the measurement, which the loop waits
+        for)."""
         c_left, c_right = self.wheel_torques(command)
         self.max_applied = max(self.max_applied, abs(c_left), abs(c_right))
         msg = self._effort_msg
         set_stamp(msg.header.stamp, self.k_ns)
         msg.effort = [c_left, c_right]
-        self._effort_pub.publish(msg)
         self.integrate(self.t, time_from_ns((self.k + 1) * self.step_ns) - self.t, command)
         self.k += 1
         self.measure_sample()
+        self._publish_sample()
+        self._effort_pub.publish(msg)
 
     def _end_reached(self) -> bool:
         if self.fallen():
@@ -366,7 +369,6 @@ class PlantDriver(Node):
         command = self.logic.command
         assert command is not None
         self._advance(command)
-        self._publish_sample()
 
     def _on_tick(self) -> None:
         if self.finished:
@@ -381,7 +383,6 @@ class PlantDriver(Node):
             self.hold_expired = True
             self.held = (0.0, 0.0)
         self._advance(self.held)
-        self._publish_sample()
         self._end_reached()
 
     def _finish(self, reason: str) -> None:
