@@ -23,8 +23,9 @@ Run from the repository root (about 3.5 minutes; ``--quick``: lockstep only, abo
    behind wall time over the run (timer overruns: rcl skips the missed periods, the plant
    time does not). Target: p99 < 1 ms. The simulator waits for the probe before its first
    tick (``wait_for_monitor:=true``: the probe holds subscriptions on the barrier's topics
-   until its first measurement); measurements before the first command the probe sees (its
-   link to the controller not matched yet) are left out and counted.
+   until its first measurement, and sends ``recorder_ready`` on its first command);
+   measurements before the first command the probe sees (its link to the controller not
+   matched yet) are left out and counted.
 3. The same with ``TWSBR_EXECUTOR=single`` (``rclpy.executors.SingleThreadedExecutor`` in the
    four nodes instead of the EventsExecutor), at 1 kHz and 500 Hz; the Single / Events
    latency ratios are printed. The probe always uses the EventsExecutor.
@@ -255,11 +256,12 @@ def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
     from rclpy.node import Node
     from rclpy.task import Future
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Empty
     from trajectory_msgs.msg import JointTrajectory
 
     from twsbr_common import topics
     from twsbr_common.executors import make_executor
-    from twsbr_common.runtime import DATA_QOS, spin_until
+    from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, spin_until
 
     meas: dict[int, int] = {}
     effort: dict[int, int] = {}
@@ -289,7 +291,12 @@ def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
         now = clock()
         s = msg.header.stamp
         effort.setdefault(s.sec * 1_000_000_000 + s.nanosec, now)
+        if not ready_sent:  # the recorder handshake (wait_for_monitor): the probe is matched
+            ready_sent.append(True)
+            ready_pub.publish(Empty())
 
+    ready_sent: list[bool] = []
+    ready_pub = node.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS)
     node.create_subscription(JointState, topics.MEASURED_POSITIONS, on_meas, DATA_QOS)
     node.create_subscription(JointState, topics.CONTROL_EFFORT, on_effort, DATA_QOS)
     spin_exec = make_executor(context, 'events')  # the probe's own: always the EventsExecutor
