@@ -1,4 +1,5 @@
-"""Fault-injection suite: the real-time graph (four node processes) under bad input.
+"""Fault-injection suite: the real-time graph (four node processes) under bad input, and
+started in different orders.
 
 Each test runs paper scenario 1 in real time for a few seconds with one fault between the
 simulator and the observer (or on every input topic), then checks that no node crashed (each
@@ -26,6 +27,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from twsbr_common import topics
 from twsbr_common.runtime import DATA_QOS
 from twsbr_testing.fault_harness import TORQUE_LIMIT, Fault, Probe, RunResult, run_graph
+from twsbr_testing.start_order import representative_orders, run_order
 
 pytestmark = pytest.mark.ros
 
@@ -255,3 +257,34 @@ def test_garbage_flood_on_every_input_topic(ros_env, tmp_path):
     assert result.last_command == (0.0, 0.0), result.last_command
     total = sum(sum(result.rejected(n).values()) for n in result.diagnostics)
     assert total > 1000, total
+
+
+# ------------------------------------------------------------------------------------------
+# Start orders: the four nodes started one by one (the README's hand start, and others).
+START_GAP_S = 0.5  # after the previous node is visible in the graph
+
+
+START_DURATION_S = 3.0
+
+
+@pytest.mark.parametrize("order", representative_orders(), ids="-".join)
+def test_every_start_order_balances_from_the_first_step(ros_env, tmp_path, order):
+    """Whatever the order, the simulator holds the robot (sample 0 republished, not
+    integrated) until the loop has answered sample 0; its first step [t_0, t_1] is
+    integrated under the controller's command for sample 0, never on zero torque, and only
+    after that command existed; the robot balances. All 24 orders: bench/start_orders.py."""
+    result = run_order(ros_env, order, gap=START_GAP_S, duration=START_DURATION_S,
+                       log_dir=tmp_path)
+    print(f"\n[start order] {result.line()}")
+    logs = "\n".join(f"--- {n}\n{text[-1500:]}" for n, text in result.logs.items())
+    for name, text in result.logs.items():
+        assert "Traceback" not in text, f"{name}:\n{text[-3000:]}"
+    assert result.returncodes == dict.fromkeys(result.returncodes, 0), (result.returncodes, logs)
+    assert f"end of scenario: {int(START_DURATION_S * 200) + 1} samples" in result.logs["sim"], logs
+    assert result.held, "the plant moved before the loop was closed"
+    assert result.command_0 is not None, logs
+    assert result.first_effort_stamp == 0.0 and result.first_effort == result.command_0, (
+        result.first_effort, result.command_0)
+    assert result.step_after_loop_s > 0.0, result.step_after_loop_s
+    assert result.zero_torque_s == 0.0 and result.zero_steps_first_s == 0, result.line()
+    assert result.balanced(), (result.line(), logs)

@@ -11,7 +11,7 @@
     slope_changes: []            # [time, value, duration, ...] [s, rad, s]
     exit_at_end: true
     command_timeout: 1.0         # lockstep: republish sample 0 / warn after this long [s, wall]
-    wait_for_graph: true         # wait for adapter + observer/reference/controller
+    wait_for_graph: true         # wait for adapter + observer/reference/controller (real time: and their answer to sample 0)
     wait_for_monitor: false      # also wait for a recorder's recorder_ready
     wheel_joints: [left_wheel_joint, right_wheel_joint]   # /joint_states order
     wheel_axis_signs: [1.0, 1.0] # hinge axis along body +y (+1) or -y (-1)

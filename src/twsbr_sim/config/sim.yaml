@@ -14,6 +14,6 @@
     torque_limit: 0.0            # per-wheel actuator limit [N m], commands over it clamped (0 = scenario)
     hold_timeout: 0.2            # realtime: zero torque after this long without a valid command [s, wall]
     diagnostics_period: 1.0      # /diagnostics period [s, wall]; 0 = off
-    wait_for_graph: true         # wait for observer/reference/controller before step 0
+    wait_for_graph: true         # wait for observer/reference/controller (real time: and their answer to sample 0) before step 0
     wait_for_monitor: false      # also wait for a recorder (twsbr-launch sets true)
     wheel_joints: [left_wheel_joint, right_wheel_joint]  # realtime command order

@@ -98,19 +98,9 @@ class Probe(Node):
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.levels: dict[str, int] = {}
         self._meas_pub = self.create_publisher(JointState, topics.MEASURED_POSITIONS, DATA_QOS)
-        # The simulator starts once it sees a subscriber of its (remapped) measurements. Make
-        # that subscription only once the whole chain answers: sample 0 of the upright robot
-        # (what the simulator will measure first: a resend to the nodes) is sent until a wheel
-        # command comes back, then 0.5 s more for the simulator's own links to match; and it
-        # goes on until the simulator's first sample, or the controller would rightly latch a
-        # stale estimate across the pause. The
-        # count-based start-up barrier of the simulator alone can leave a link unmatched for
-        # over a second on a loaded machine, and the robot falls before the first command.
-        self._prime = JointState(name=list(topics.COORDINATES), position=[0.0, 0.0, 0.0])
-        self._primed_at: float | None = None
-        self._linked = False
-        self._raw_seen = False
-        self._link_timer = self.create_timer(0.05, self._link_when_answered)
+        # The simulator holds the robot and republishes sample 0 until it has come round the
+        # loop (through this probe) and back as control_effort, so no start-up help is needed.
+        self.create_subscription(JointState, RAW_MEASUREMENTS, self._on_raw, DATA_QOS)
         self.create_subscription(JointState, topics.GROUND_TRUTH_STATE, self._on_truth, DATA_QOS)
         self.create_subscription(
             Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS, self._on_command, DATA_QOS
@@ -122,20 +112,6 @@ class Probe(Node):
         self._stop = False
         self._delayer = threading.Thread(target=self._run_delayer, daemon=True)
         self._delayer.start()
-
-    def _link_when_answered(self) -> None:
-        if self._linked:
-            if self._raw_seen:
-                self._link_timer.cancel()
-                return
-        elif self._primed_at is None:
-            if self.commands:
-                self._primed_at = time.monotonic()
-        elif time.monotonic() - self._primed_at > 0.5:
-            self._linked = True
-            self.create_subscription(JointState, RAW_MEASUREMENTS, self._on_raw, DATA_QOS)
-        if self._meas_pub.get_subscription_count() >= 1:
-            self._meas_pub.publish(self._prime)
 
     def send(self, msg: JointState) -> None:
         self._meas_pub.publish(msg)
@@ -167,7 +143,6 @@ class Probe(Node):
         self._delayer.join(timeout=2.0)
 
     def _on_raw(self, msg: JointState) -> None:
-        self._raw_seen = True
         self.fault.measurement(msg, stamp_ns(msg.header.stamp) * 1e-9, self.send, self)
 
     def _on_truth(self, msg: JointState) -> None:
@@ -219,7 +194,8 @@ def graph_processes(duration: float, scenario: Path) -> dict[str, list[str]]:
     return cmds
 
 
-def _stop(procs: dict[str, subprocess.Popen[str]]) -> dict[str, int | None]:
+def stop_processes(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:
+    """SIGINT every live process; its exit status (None: killed after 15 s)."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -274,9 +250,12 @@ def run_graph(
                 cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT, text=True
             )
         deadline = time.monotonic() + duration + 60.0
-        while not probe.psi and time.monotonic() < deadline:
+        def running() -> bool:  # past sample 0: the simulator's start-up is over
+            return bool(probe.psi) and probe.psi[-1][0] > 0.0
+
+        while not running() and time.monotonic() < deadline:
             time.sleep(0.05)
-        if during is not None and probe.psi:
+        if during is not None and running():
             extra = during(probe, procs)
         # The simulator runs longer than ``duration``: the run is judged while the graph is
         # still working (at its end the controller would rightly latch a stale estimate).
@@ -291,7 +270,7 @@ def run_graph(
         time.sleep(1.5)  # one more diagnostics period of every node
         alive_at_end = {name: p.poll() is None for name, p in procs.items()}
     finally:
-        codes = _stop(procs)
+        codes = stop_processes(procs)
         spinning = False
         spinner.join(timeout=5.0)
         probe.stop()
