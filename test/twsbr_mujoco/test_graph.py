@@ -52,19 +52,28 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
 
 
 def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list[str]],
-               timeout: float) -> tuple[dict[str, np.ndarray], float, str]:
-    """Start the processes, record with the launcher's Monitor until the plant exits."""
+               timeout: float) -> tuple[dict[str, np.ndarray], float, str, np.ndarray]:
+    """Start the processes, record with the launcher's Monitor until the plant exits; also
+    the plant's ``ground_truth/effort`` as rows (t_k [s], C_L, C_R [N m])."""
     import rclpy
     from rclpy.context import Context
     from rclpy.task import Future
+    from sensor_msgs.msg import JointState
 
     from twsbr_bringup.launch import Monitor
+    from twsbr_common import topics
     from twsbr_common.executors import make_executor
-    from twsbr_common.runtime import spin_until
+    from twsbr_common.runtime import DATA_QOS, spin_until, stamp_ns
+    from twsbr_core.timebase import time_from_ns
 
     context = Context()
     rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']))
     monitor = Monitor(context)
+    applied: list[tuple[float, float, float]] = []
+    monitor.create_subscription(
+        JointState, topics.GROUND_TRUTH_EFFORT,
+        lambda m: applied.append((time_from_ns(stamp_ns(m.header.stamp)), *m.effort[:2])),
+        DATA_QOS)
     executor = make_executor(context)
     executor.add_node(monitor)
     stopped = Future()
@@ -82,7 +91,7 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
             assert not dead, f'node(s) died: {dead}'
             time.sleep(0.05)
         assert procs['sim'].returncode == 0, 'MuJoCo plant did not finish in time'
-        drain = time.monotonic() + 3.0
+        drain = time.monotonic() + 10.0  # the in-process recorder may lag on a loaded machine
         while not monitor.complete() and time.monotonic() < drain:
             time.sleep(0.01)
         wall = (monitor.last_wall or 0.0) - (monitor.first_wall or 0.0)
@@ -98,7 +107,7 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
     logs_text = '\n'.join(f'--- {n}\n' + (tmp_path / f'{n}.log').read_text()[-1500:]
                           for n in commands)
     series['complete'] = np.array([complete])
-    return series, wall, logs_text
+    return series, wall, logs_text, np.array(sorted(applied)).reshape(-1, 3)
 
 
 #: Initial lean [rad] of the real-time MuJoCo run (see its docstring).
@@ -115,7 +124,7 @@ def test_graph_balances_moves_and_holds_the_slope_on_mujoco(
     # A mirrored right hinge (as many URDFs have it): plant and adapter must agree on it.
     commands = node_commands(str(scenario), duration=DURATION_S,
                                    wheel_axis_signs=(1.0, -1.0))
-    series, wall, logs_text = _run_graph(ros_env, tmp_path, commands, timeout=100.0)
+    series, wall, logs_text, applied = _run_graph(ros_env, tmp_path, commands, timeout=100.0)
     assert series.pop('complete')[0], logs_text
     t = series['t']
     assert len(t) == int(DURATION_S * 200) + 1, logs_text
@@ -145,6 +154,14 @@ def test_graph_balances_moves_and_holds_the_slope_on_mujoco(
         np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
         ok = ~np.isnan(a)
         assert np.max(np.abs(a[ok] - b[ok]), initial=0.0) <= 1e-9, name
+
+    # ground_truth/effort: what each step [t_k, t_{k+1}] was integrated with, i.e. the
+    # controller's (C_L, C_R) of sample k (through the adapter and the mirrored hinge).
+    np.testing.assert_array_equal(applied[:, 0], t[:-1])
+    np.testing.assert_allclose(applied[:, 1], (series['c_psi'] - series['c_delta'])[:-1],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(applied[:, 2], (series['c_psi'] + series['c_delta'])[:-1],
+                               rtol=0, atol=1e-9)
 
     assert metrics['fell'] is False
     assert np.max(np.abs(series['psi'])) < 0.5
@@ -177,10 +194,16 @@ def test_graph_balances_on_mujoco_in_real_time(ros_env: dict[str, str], tmp_path
     scenario.write_text(yaml.safe_dump(data))
     commands = node_commands(str(scenario), mode='realtime', duration=6.0,
                                    pairing='latest')
-    series, wall, logs_text = _run_graph(ros_env, tmp_path, commands, timeout=40.0)
+    series, wall, logs_text, applied = _run_graph(ros_env, tmp_path, commands, timeout=40.0)
     series.pop('complete')
     plant_log = (tmp_path / 'sim.log').read_text()
     assert 'end of scenario: 1201 samples' in plant_log and 'fell' not in plant_log, logs_text
+    # The plant started on the loop's torque: its first step [t_0, t_1] got the controller's
+    # command for sample 0 (through the adapter's start-up gate), never zero.
+    assert applied[0, 0] == 0.0, applied[:3]
+    c_psi, c_delta = series['c_psi'][0], series['c_delta'][0]
+    np.testing.assert_allclose(applied[0, 1:], [c_psi - c_delta, c_psi + c_delta], atol=1e-9)
+    assert np.all(np.abs(applied[:40, 1:]).max(axis=1) > 1e-6), applied[:40]  # first 0.2 s
     # The in-process recorder may miss samples on a loaded machine (real time, keep-last 100).
     psi = series['psi'][np.isfinite(series['psi'])]
     assert len(psi) > 0.5 * 6.0 * 200, logs_text

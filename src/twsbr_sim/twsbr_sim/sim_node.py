@@ -48,7 +48,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from twsbr_common import topics
-from twsbr_common.driver_logic import BARRIER_GRACE_S
+from twsbr_common.driver_logic import BARRIER_GRACE_S, Phase
 from twsbr_common.health import ERROR, OK, WARN, NodeHealth, TorqueClamp
 from twsbr_common.params import declare, declare_scenario, positive_range, scenario_from_parameters
 from twsbr_common.plant_driver import DriverSettings, PlantDriver, sample_count
@@ -249,7 +249,7 @@ class SimNode(PlantDriver):
         values['torque_limit_Nm'] = self.torque_limit
         if self.fell:
             return ERROR, f'robot fell at t = {self.t:.3f} s', values
-        if self.logic.phase.value == 'running' and self.hold_expired:
+        if self.logic.phase is Phase.RUNNING and self.hold_expired:
             return WARN, f'no valid command for > {self.hold_timeout:g} s: zero torque', values
         return OK, '', values
 

@@ -197,7 +197,9 @@ def run_order(env: dict[str, str], order: tuple[str, ...], *, gap: float, durati
     handles = {}
     deadline = time.monotonic() + timeout
     try:
-        for name in order:
+        for i, name in enumerate(order):
+            if i:
+                time.sleep(gap)
             handles[name] = (log_dir / f"{name}.log").open("w+b")
             procs[name] = subprocess.Popen(commands[name], env=env, stdout=handles[name],
                                            stderr=subprocess.STDOUT)
@@ -205,7 +207,6 @@ def run_order(env: dict[str, str], order: tuple[str, ...], *, gap: float, durati
                 if procs[name].poll() is not None:
                     break
                 time.sleep(0.05)
-            time.sleep(gap)
         while time.monotonic() < deadline and procs["sim"].poll() is None:
             time.sleep(0.05)
         time.sleep(0.3)  # the last messages in flight
