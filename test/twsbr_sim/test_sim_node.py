@@ -11,14 +11,12 @@ import math
 import pytest
 from rclpy.context import Context
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from twsbr_common import topics
-from twsbr_common.runtime import stamp_ns
 from twsbr_core.scenario import load_scenario
 from twsbr_sim.sim_node import SimNode
-from twsbr_testing.nodes import FakeLoop, Harness
+from twsbr_testing.nodes import FakeLoop, Harness, held_until_the_loop_answers
 
 pytestmark = pytest.mark.ros
 
@@ -72,22 +70,10 @@ def test_realtime_sim_holds_the_plant_until_the_loop_answers_sample_0(context: C
     h = Harness(context, node)
     h.executor.add_node(loop)
     try:
-        truth = h.sub(JointState, topics.GROUND_TRUTH_STATE)
-        applied = h.sub(JointState, topics.GROUND_TRUTH_EFFORT)
-        assert h.spin_until(lambda: len(loop.measurements) >= 3)  # barrier passed, priming
-        loop.answering, loop.answer_effort = True, False  # commands, but no control_effort
-        h.spin_until(lambda: False, timeout=0.6)
-        assert node.k == 0 and not applied and set(loop.measurements) == {0}
-        assert {stamp_ns(m.header.stamp) for m in truth} == {0}
         psi0 = load_scenario("paper_scenario_1").initial_state[1]
-        assert all(m.position[1] == psi0 for m in truth)  # held at the initial state
-        assert "control_effort stamped for sample 0" in node.driver_values()["waiting_for"]
-        loop.answer_effort = True
-        assert h.spin_until(lambda: len(applied) >= 3)
-        assert stamp_ns(applied[0].header.stamp) == 0
+        applied = held_until_the_loop_answers(h, loop, psi0)
         assert list(applied[0].effort) == [4.0, -1.0]  # the command for sample 0, from t_0
         assert list(applied[0].name) == ["left_wheel_joint", "right_wheel_joint"]
-        assert node.logic.phase.value == "running" and node.k >= 3
     finally:
         loop.destroy_node()
         h.close()

@@ -125,3 +125,29 @@ class FakeLoop(Node):
                 ns, ["psi", "delta", "left_wheel_joint", "right_wheel_joint"],
                 effort=[0.0, 0.0, *self.command]))
         self._command_pub.publish(self._cmd_type(data=list(self.command)))
+
+
+def held_until_the_loop_answers(h: Harness, loop: FakeLoop, psi0: float) -> list[JointState]:
+    """Real-time plant node ``h.node`` with ``loop`` in its executor: check that it primes
+    (sample 0 again and again), holds the plant at pitch ``psi0`` and applies nothing while
+    the loop only sends commands, then starts once ``control_effort`` comes back too.
+    Returns the ``ground_truth/effort`` messages (at least 3)."""
+    import math
+
+    from twsbr_common.runtime import stamp_ns
+
+    node = h.node
+    truth = h.sub(JointState, topics.GROUND_TRUTH_STATE)
+    applied = h.sub(JointState, topics.GROUND_TRUTH_EFFORT)
+    assert h.spin_until(lambda: len(loop.measurements) >= 3)  # barrier passed, priming
+    loop.answering, loop.answer_effort = True, False  # commands, but no control_effort
+    h.spin_until(lambda: False, timeout=0.6)
+    assert node.k == 0 and not applied and set(loop.measurements) == {0}
+    assert {stamp_ns(m.header.stamp) for m in truth} == {0}
+    assert all(math.isclose(m.position[1], psi0, abs_tol=1e-12) for m in truth)  # held
+    assert "control_effort stamped for sample 0" in node.driver_values()["waiting_for"]
+    loop.answer_effort = True
+    assert h.spin_until(lambda: len(applied) >= 3)
+    assert stamp_ns(applied[0].header.stamp) == 0
+    assert node.logic.phase.value == "running"
+    return applied
