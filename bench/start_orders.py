@@ -8,8 +8,8 @@ For each order of ``sim``, ``observer``, ``reference``, ``controller`` the four 
 started as processes in real time (``twsbr-launch``'s command lines), each ``--gap`` seconds
 after the previous one is visible in the ROS graph (the README's hand start is 5 s apart),
 on paper_scenario_1's gains and disturbances from a 0.05 rad lean (on zero torque the robot
-falls from it in about 0.6 s) with a 1 m move from t = 1 s, for ``--duration`` seconds of
-plant time. A probe node in this process records what the plant integrated
+falls from it in about 0.6 s), for ``--duration`` seconds of plant time. A probe node in this
+process, the simulator's recorder (``wait_for_monitor``), records what the plant integrated
 (``ground_truth/effort``, one message per step) and the controller's command for sample 0
 (``control_effort``), via :mod:`twsbr_testing.start_order` (the same helper as the fault
 suite's start-order tests). One line per order:

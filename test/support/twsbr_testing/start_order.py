@@ -5,7 +5,11 @@
 visible in the ROS graph, plus ``gap`` seconds. A probe node in the calling process records
 what the plant did: its ground truth (``ground_truth/state``), the torques it integrated
 (``ground_truth/effort``, stamped with the start of the step they were applied over) and the
-controller's stamped commands (``control_effort``). Used by ``test/graph/test_start_order.py``
+controller's stamped commands (``control_effort``). The probe is the simulator's recorder
+(``wait_for_monitor``): it subscribes every topic the start-up barrier counts and sends
+``recorder_ready`` once it has the ground truth and the command of sample 0, so it misses
+nothing from the first step on. Each run writes ``truth.csv`` and ``effort.csv`` to its log
+directory. Used by ``test/graph/test_start_order.py``
 (a representative set of orders) and ``bench/start_orders.py`` (all 24).
 """
 
@@ -26,11 +30,13 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
+from trajectory_msgs.msg import JointTrajectory
 
 import twsbr_core
 from twsbr_bringup.launch import node_commands
 from twsbr_common import topics
-from twsbr_common.runtime import DATA_QOS, stamp_ns
+from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, stamp_ns
 from twsbr_testing.fault_harness import stop_processes
 
 #: The four nodes, by their twsbr-launch key, and their ROS node names.
@@ -58,7 +64,7 @@ def all_orders() -> list[tuple[str, ...]]:
 #: Initial lean [rad] of the start-order scenario: on zero torque the robot falls from it in
 #: about 0.6 s (|psi| > 1 rad), and every correct first command is clearly non-zero.
 INITIAL_LEAN_RAD = 0.05
-#: |psi| [rad] over the last second that counts as balancing (it stays below 0.06 here).
+#: |psi| [rad] over the last second that counts as balancing (offline it stays below 0.032).
 BALANCED_PSI = 0.25
 #: |C_L|, |C_R| [N m] below which an applied torque counts as zero.
 ZERO_TORQUE = 1e-9
@@ -66,7 +72,8 @@ ZERO_TORQUE = 1e-9
 
 def start_order_scenario(directory: Path, duration: float) -> Path:
     """paper_scenario_1 (gains, disturbances) from a 0.05 rad lean, observer initialised at
-    the true state, a 1 m move from t = 1 s; ``duration`` [s]. Written to ``directory``."""
+    the true state, no move, no slope: a run is about its start; ``duration`` [s]. Written
+    to ``directory``."""
     data = yaml.safe_load(
         (Path(twsbr_core.__file__).parent / "scenarios" / "paper_scenario_1.yaml").read_text()
     )
@@ -75,9 +82,7 @@ def start_order_scenario(directory: Path, duration: float) -> Path:
     data["duration"] = float(duration)
     data["initial_state"] = state
     data["observer"]["initial_estimate"] = state
-    data["reference"]["x"]["moves"] = [
-        {"start": 1.0, "distance": 1.0, "max_speed": 0.5, "max_acceleration": 0.5}
-    ]
+    data["reference"]["x"]["moves"] = []
     data["slope"]["changes"] = []
     path = directory / "start_order.yaml"
     path.write_text(yaml.safe_dump(data))
@@ -134,6 +139,15 @@ class _Probe(Node):
     def __init__(self, context: Context) -> None:
         super().__init__("start_order_probe", context=context)
         self.lock = threading.Lock()
+        # The recorder the start-up barrier counts (wait_for_monitor) on these topics.
+        for msg_type, topic in ((JointState, topics.MEASURED_POSITIONS),
+                                (JointState, topics.ESTIMATED_STATE),
+                                (JointState, topics.ESTIMATED_SLOPE),
+                                (JointTrajectory, topics.REFERENCE)):
+            self.create_subscription(msg_type, topic, lambda msg: None, DATA_QOS)
+        self._ready_pub = self.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS)
+        self._ready = False
+        self._truth0 = False  # ground truth of sample 0 seen
         self.truth: list[tuple[int, float, tuple[float, ...]]] = []  # (ns, wall, position)
         self.efforts: list[tuple[int, float, tuple[float, float]]] = []  # (ns, wall, (L, R))
         #: control_effort stamp -> (wall time of the first one, (C_L, C_R))
@@ -145,9 +159,11 @@ class _Probe(Node):
         self.create_subscription(JointState, topics.CONTROL_EFFORT, self._on_command, DATA_QOS)
 
     def _on_truth(self, msg: JointState) -> None:
+        ns = stamp_ns(msg.header.stamp)
         with self.lock:
-            self.truth.append((stamp_ns(msg.header.stamp), time.monotonic(),
-                               tuple(msg.position)))
+            self.truth.append((ns, time.monotonic(), tuple(msg.position)))
+        self._truth0 = self._truth0 or ns == 0
+        self._maybe_ready()
 
     def _on_effort(self, msg: JointState) -> None:
         with self.lock:
@@ -158,17 +174,25 @@ class _Probe(Node):
         with self.lock:
             self.commands.setdefault(stamp_ns(msg.header.stamp),
                                      (time.monotonic(), (msg.effort[2], msg.effort[3])))
+        self._maybe_ready()
+
+    def _maybe_ready(self) -> None:
+        """recorder_ready once sample 0's ground truth and command are both in."""
+        if not self._ready and self._truth0 and 0 in self.commands:
+            self._ready = True
+            self._ready_pub.publish(Empty())
 
     def visible(self, node_name: str) -> bool:
         return node_name in {n for n, _ in self.get_node_names_and_namespaces()}
 
 
 def order_commands(scenario: Path, duration: float) -> dict[str, list[str]]:
-    """The launcher's real-time command lines; the simulator exits at the end (or a fall)."""
+    """The launcher's real-time command lines: the simulator waits for the probe (its
+    recorder) and exits at the end (or a fall)."""
     args = argparse.Namespace(scenario=str(scenario), mode="realtime", duration=duration,
                               rate=None, plant=None, law=None)
     cmds = node_commands(args)
-    cmds["sim"] += ["-p", "wait_for_monitor:=false", "-p", "exit_at_end:=true"]
+    cmds["sim"] += ["-p", "wait_for_monitor:=true", "-p", "exit_at_end:=true"]
     return cmds
 
 
@@ -222,7 +246,20 @@ def run_order(env: dict[str, str], order: tuple[str, ...], *, gap: float, durati
         handle.seek(0)
         logs[name] = handle.read().decode(errors="replace")
         handle.close()
+    _write_series(probe, log_dir)
     return _judge(tuple(order), probe, duration, codes, logs)
+
+
+def _write_series(probe: _Probe, log_dir: Path) -> None:
+    """truth.csv (t [s], wall [s], x, psi, delta) and effort.csv (t, wall, C_L, C_R [N m])."""
+    with (log_dir / "truth.csv").open("w") as f:
+        f.write("t,wall,x,psi,delta\n")
+        for ns, wall, pos in sorted(probe.truth):
+            f.write(f"{ns * 1e-9:.3f},{wall:.6f},{','.join(f'{v:.6g}' for v in pos)}\n")
+    with (log_dir / "effort.csv").open("w") as f:
+        f.write("t,wall,c_left,c_right\n")
+        for ns, wall, (c_left, c_right) in sorted(probe.efforts):
+            f.write(f"{ns * 1e-9:.3f},{wall:.6f},{c_left:.6g},{c_right:.6g}\n")
 
 
 def _judge(order: tuple[str, ...], probe: _Probe, duration: float,
