@@ -11,7 +11,7 @@ from sensor_msgs.msg import JointState
 
 from twsbr_common import topics
 from twsbr_common.driver_logic import Phase
-from twsbr_common.plant_driver import DriverSettings, PlantDriver, sample_count
+from twsbr_common.plant_driver import DriverSettings, PlantDriver
 from twsbr_common.qos import CLOCK_QOS
 from twsbr_common.runtime import set_stamp, stamp_ns
 from twsbr_testing.nodes import STEP_NS, Harness, joint_state
@@ -64,11 +64,6 @@ def effort_msg(ns: int, c_left: float, c_right: float) -> JointState:
 def wait_for_subscribers(h: Harness, *pubs) -> None:  # noqa: ANN002
     assert h.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs))
     time.sleep(0.2)
-
-
-def test_sample_count_is_the_offline_count():
-    assert sample_count(1.0, 0.005) == 201
-    assert sample_count(0.0149999, 0.005) == 3
 
 
 def test_lockstep_steps_once_per_stamped_command_with_clock_and_effort_truth(context: Context):

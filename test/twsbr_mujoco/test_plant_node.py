@@ -17,7 +17,8 @@ def test_realtime_plant_is_held_until_control_effort_for_sample_0_then_a_command
 ) -> None:
     node = MujocoPlantNode(context=context, parameter_overrides=[
         Parameter("mode", value="realtime"), Parameter("exit_at_end", value=False),
-        Parameter("initial_lean", value=0.05), Parameter("wheel_axis_signs", value=[1.0, -1.0]),
+        Parameter("initial_state", value=[0.0, 0.05, 0.0, 0.0, 0.0, 0.0]),
+        Parameter("wheel_axis_signs", value=[1.0, -1.0]),
     ])
     # The adapter's endpoints too; joint efforts (left, right): the right hinge is mirrored.
     loop = FakeLoop(context, command=(2.0, -3.0), adapter=True)

@@ -56,7 +56,7 @@ def test_adapter_node_measures_and_commands(ros_env: dict[str, str]) -> None:
             Parameter('command_joints', value=['right_wheel_joint', 'left_wheel_joint']),
             Parameter('effort_controller', value='wheels'),
             Parameter('pairing', value='exact'),
-            Parameter('command_timeout', value=0.3),
+            Parameter('hold_timeout', value=0.3),
             Parameter('x_initial', value=0.25),
         ])
         probe = Node('probe', context=ctx)
@@ -137,7 +137,7 @@ def test_adapter_clamps_and_counts_commands_one_to_one(context: Context) -> None
         context=context,
         parameter_overrides=[
             Parameter("effort_controller", value="wheels"),
-            Parameter("torque_limit", value=20.0),
+            Parameter("actuator.torque_limit", value=20.0),
         ],
     )
     h = Harness(context, node)
@@ -202,7 +202,7 @@ def test_adapter_forwards_zero_effort_until_the_loop_is_closed(context: Context)
     from twsbr_ros2_control.adapter_node import AdapterNode
 
     node = AdapterNode(context=context, parameter_overrides=[
-        Parameter("effort_controller", value="wheels"), Parameter("command_timeout", value=0.0),
+        Parameter("effort_controller", value="wheels"), Parameter("hold_timeout", value=0.0),
     ])
     h = Harness(context, node)
     try:

@@ -103,11 +103,6 @@ class DriverSettings:
         )
 
 
-def sample_count(duration: float, period: float) -> int:
-    """Samples t_0 = 0 ... t_{n-1} <= ``duration`` [s] at ``period`` [s] (as offline)."""
-    return int(math.floor(duration / period + 1e-9)) + 1
-
-
 class PlantDriver(Node):
     """Base of the plant nodes (see the module docstring)."""
 
