@@ -168,7 +168,11 @@ def test_observer_crash_zero_torque_then_restart_and_reset_resume(
             [sys.executable, "-m", "twsbr_bringup.reset"],
             env=ros_env, capture_output=True, text=True, timeout=60,
         )  # fmt: skip
-        assert reset.returncode == 0, reset.stdout + reset.stderr
+        # The restarted observer runs healthily: it refuses its reset (exit status 1), the
+        # reference and the controller are reset.
+        assert reset.returncode == 1, reset.stdout + reset.stderr
+        assert "twsbr_observer/reset: REFUSED: refused: the loop is running" in reset.stdout
+        assert "twsbr_reference/reset: ok" in reset.stdout
         assert "twsbr_controller/reset: ok: cleared fault: stale_estimate" in reset.stdout
         done = time.monotonic()
         resumed = wait_for(

@@ -203,3 +203,59 @@ def test_controller_split_order_and_limit_on_the_wire(context: Context) -> None:
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_controller_follows_a_restarted_driver_and_clears_only_the_stale_fault(
+    context: Context,
+) -> None:
+    """Wall time: the driver dies (no sample for estimate_timeout: stale_estimate, zero torque)
+    and comes back stamping from 0: the controller starts over on the new time base and
+    commands again without a reset. Any other fault stays latched across a restart."""
+    node = ControllerNode(context=context)
+    h = Harness(context, node)
+    try:
+        efforts = h.sub(JointState, topics.CONTROL_EFFORT)
+        est, slope, ref = (
+            h.pub(JointState, topics.ESTIMATED_STATE),
+            h.pub(JointState, topics.ESTIMATED_SLOPE),
+            h.pub(JointTrajectory, topics.REFERENCE),
+        )
+        assert h.spin_until(lambda: min(p.get_subscription_count() for p in (est, slope, ref))
+                            >= 1 and h.probe.count_publishers(topics.CONTROL_EFFORT) >= 1)
+        time.sleep(0.3)
+
+        def sample(ns: int, psi: float = 0.1) -> None:
+            n = len(efforts)
+            est.publish(joint_state(ns, NAMES, (0.0, psi, 0.0), (0.0, 0.0, 0.0)))
+            slope.publish(joint_state(ns, ["alpha"], (0.0,), effort=(1.0,)))
+            ref.publish(reference(ns))
+            assert h.spin_until(lambda: len(efforts) > n)
+
+        base = 4_000_000_000
+        for k in range(3):
+            sample(base + k * STEP_NS)
+        assert any(efforts[-1].effort)
+        assert h.spin_until(lambda: node.supervisor.latch.reason == "stale_estimate", 3.0)
+        sample(base + 3 * STEP_NS)  # the latched fault: zero torque
+        assert list(efforts[-1].effort) == [0.0] * 4
+        # The driver's sample 0 after the silence: a new time base, the fault cleared.
+        time.sleep(0.4)
+        sample(0)
+        assert any(efforts[-1].effort) and efforts[-1].header.stamp.sec == 0
+        assert node.time_base_restarts == 1 and not node.supervisor.latch.active
+        sample(STEP_NS)
+        assert any(efforts[-1].effort)
+        assert all(c.rejected_total == 0 for c in (node._state_check, node._slope_check,
+                                                   node._reference_check))
+        # An invalid estimate latches; a later restart does not clear that.
+        est.publish(joint_state(2 * STEP_NS, NAMES, (0.0, math.nan, 0.0), (0.0,) * 3))
+        assert h.spin_until(lambda: node.supervisor.latch.reason == "invalid_estimate")
+        time.sleep(0.4)
+        sample(base)  # forward again: not a restart
+        time.sleep(0.4)
+        sample(0)
+        assert node.time_base_restarts == 2
+        assert node.supervisor.latch.reason == "invalid_estimate"
+        assert list(efforts[-1].effort) == [0.0] * 4
+    finally:
+        h.close()

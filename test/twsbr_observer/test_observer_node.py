@@ -15,8 +15,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from twsbr_common import topics
+from twsbr_common.recovery import RUNNING_WITHIN_S
 from twsbr_common.runtime import DATA_QOS
 from twsbr_core.loop import build_observer
 from twsbr_core.scenario import load_scenario
@@ -177,5 +179,59 @@ def test_dropouts_are_counted_at_the_overridden_rate(
         assert h.spin_until(lambda: len(states) >= 10)
         assert node.dropouts.gaps == gaps
         assert node.dropouts.missing == gaps  # one 5 ms sample "missing" per 10 ms gap
+    finally:
+        h.close()
+
+
+def test_observer_follows_a_restarted_driver_and_refuses_a_reset_mid_run(
+    context: Context,
+) -> None:
+    """A measurement stamped far back after a silence re-initialises the observer (counted,
+    nothing rejected); the same stamp while the stream is alive is rejected. ``~/reset`` is
+    refused while measurements flow, ``~/force_reset`` is not; once silent, reset works."""
+    node = ObserverNode(context=context)  # wall time
+    h = Harness(context, node)
+    try:
+        states = h.sub(JointState, topics.ESTIMATED_STATE)
+        meas = h.pub(JointState, topics.MEASURED_POSITIONS)
+        assert h.spin_until(lambda: meas.get_subscription_count() >= 1
+                            and h.probe.count_publishers(topics.ESTIMATED_STATE) >= 1)
+        time.sleep(0.3)
+        base = 3_000_000_000  # the old run at t = 3 s
+        for k in range(3):
+            meas.publish(joint_state(base + k * STEP_NS, NAMES, (0.0, 0.05, 0.0)))
+        assert h.spin_until(lambda: len(states) >= 3)
+        # Alive: a stray stamped t = 0 is rejected (stamp_order), no restart.
+        meas.publish(joint_state(0, NAMES, (0.0, 0.05, 0.0)))
+        check = node._measurement_check
+        assert h.spin_until(lambda: check.rejected_total >= 1)
+        assert dict(check.rejected) == {"stamp_order": 1} and len(states) == 3
+        # Running and healthy: the reset is refused, and says how to force it.
+        response = h.call_reset("twsbr_observer")
+        assert not response.success and "--observer" in response.message
+        assert node.resets == 0
+        # The driver dies and comes back: 0.5 s of silence, then its sample 0 and 1.
+        time.sleep(0.5)
+        for k in range(2):
+            meas.publish(joint_state(k * STEP_NS, NAMES, (0.0, 0.02, 0.0)))
+        assert h.spin_until(lambda: len(states) >= 5)
+        assert [s.header.stamp.nanosec for s in states[3:]] == [0, STEP_NS]
+        assert node._measurement_base.restarts == 1
+        assert dict(check.rejected) == {"stamp_order": 1}  # the restart is not a rejection
+        # Re-initialised at the new sample 0 from its measurement, as at a first start.
+        fresh = build_observer(load_scenario("paper_scenario_1"))
+        expected = fresh.update(0.0, (0.0, 0.02, 0.0), (0.0, 0.0))
+        assert list(states[3].position) == pytest.approx(list(expected.state[:3]), abs=1e-12)
+        # Forced: reset even mid-run.
+        client = h.probe.create_client(Trigger, "/twsbr_observer/force_reset")
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(Trigger.Request())
+        assert h.spin_until(future.done)
+        assert future.result().success and node.resets == 1
+        # Silent for longer than RUNNING_WITHIN_S: the plain reset is allowed.
+        meas.publish(joint_state(2 * STEP_NS, NAMES, (0.0, 0.02, 0.0)))
+        assert h.spin_until(lambda: len(states) >= 6)
+        time.sleep(RUNNING_WITHIN_S + 0.1)
+        assert h.call_reset("twsbr_observer").success and node.resets == 2
     finally:
         h.close()

@@ -4,12 +4,16 @@
 
     twsbr-reset                      # observer, reference, then controller
     twsbr-reset twsbr_controller     # only the controller (clears its latched fault)
+    twsbr-reset --observer           # also the observer of a running, healthy loop
     twsbr-reset --namespace /robot1
 
 ros2cli is not on PyPI; this is ``ros2 service call /twsbr_controller/reset
 std_srvs/srv/Trigger`` for each node. The observer goes first so that the controller, when its
-fault is cleared, pairs fresh estimates. Exit status 0 when every reset succeeded, 1 when one
-was refused or a service did not answer within ``--timeout`` seconds.
+fault is cleared, pairs fresh estimates. The observer refuses its ``~/reset`` while the loop
+runs and it is healthy (a reset mid-run throws the estimate away and topples the robot; a
+restarted driver needs none: the nodes follow its new time base); ``--observer`` calls its
+``~/force_reset`` instead. Exit status 0 when every reset succeeded, 1 when one was refused or
+a service did not answer within ``--timeout`` seconds.
 """
 
 from __future__ import annotations
@@ -30,15 +34,21 @@ from twsbr_common.runtime import startup_error
 
 #: Nodes reset by default, in this order.
 DEFAULT_NODES = ("twsbr_observer", "twsbr_reference", "twsbr_controller")
+#: The node whose reset refuses on a healthy loop unless forced.
+OBSERVER = "twsbr_observer"
 
 
-def reset_nodes(node: Node, names: Sequence[str], namespace: str, timeout: float) -> int:
-    """Call ``<namespace>/<name>/reset`` for each name; print each answer; 0 if all succeeded."""
+def reset_nodes(
+    node: Node, names: Sequence[str], namespace: str, timeout: float, *, force_observer: bool
+) -> int:
+    """Call ``<namespace>/<name>/reset`` for each name (the observer's ``force_reset`` with
+    ``force_observer``); print each answer; 0 if all succeeded."""
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     status = 0
     for name in names:
-        service = f"{namespace.rstrip('/')}/{name}/reset"
+        verb = "force_reset" if force_observer and name == OBSERVER else "reset"
+        service = f"{namespace.rstrip('/')}/{name}/{verb}"
         client = node.create_client(Trigger, service)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
@@ -69,6 +79,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "nodes", nargs="*", default=list(DEFAULT_NODES), help="node names (default: %(default)s)"
     )
+    parser.add_argument(
+        "--observer", action="store_true",
+        help="reset the observer even while the loop runs healthily (it refuses otherwise)",
+    )
     parser.add_argument("--namespace", default="/", help="namespace of the nodes")
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds per service")
     args = parser.parse_args(argv)
@@ -82,7 +96,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         node = Node("twsbr_reset", context=context)
         try:
-            return reset_nodes(node, args.nodes, args.namespace, args.timeout)
+            names = list(args.nodes)
+            if args.observer and OBSERVER not in names:
+                names.insert(0, OBSERVER)
+            return reset_nodes(node, names, args.namespace, args.timeout,
+                               force_observer=args.observer)
         finally:
             node.destroy_node()
     finally:

@@ -164,8 +164,10 @@ class TorqueClamp:
         return c_left, c_right
 
 
-def create_reset_service(node: Node, reset: Callable[[], tuple[bool, str]]) -> None:
-    """``~/reset`` (``std_srvs/Trigger``): calls ``reset()`` -> (success, message), logs it."""
+def create_reset_service(
+    node: Node, reset: Callable[[], tuple[bool, str]], name: str = "~/reset"
+) -> None:
+    """``name`` (``std_srvs/Trigger``): calls ``reset()`` -> (success, message), logs it."""
 
     def on_reset(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = reset()
@@ -176,7 +178,7 @@ def create_reset_service(node: Node, reset: Callable[[], tuple[bool, str]]) -> N
             node.get_logger().warning(f"reset: {response.message}")
         return response
 
-    node.create_service(Trigger, "~/reset", on_reset)
+    node.create_service(Trigger, name, on_reset)
 
 
 def values_of(status: DiagnosticStatus) -> dict[str, str]:

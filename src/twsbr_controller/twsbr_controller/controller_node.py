@@ -34,6 +34,11 @@ simulator) and on wall time zero is re-sent every 50 ms during an outage. Only
 robot is down, and the stale checks re-arm with the next control sample. The per-wheel
 ``control.torque_limit`` is applied to every command (and a non-finite torque becomes a fault
 and zero). Status on ``/diagnostics``.
+
+Recovery: an input stamped far back after a silence of its stream is a restarted driver's new
+time base (:class:`twsbr_common.recovery.TimeBase`): the controller drops what it paired from
+the old one, starts over from the new stamps (counted as ``time_base_restarts``) and clears a
+latched ``stale_estimate`` (the silence of the restart itself); any other fault stays latched.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ from twsbr_common.health import (
     create_reset_service,
 )
 from twsbr_common.params import declare_parameters
+from twsbr_common.recovery import TimeBase, sequence_number
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -129,6 +135,10 @@ class ControllerNode(Node):
         self._reference_check = self.health.input(topics.REFERENCE, VectorCheck(
             topics.COORDINATES, 9, POSITION_LIMITS + RATE_LIMITS + ACCELERATION_LIMITS,
             max_jump=MAX_STAMP_JUMP_S))
+        self._state_base = TimeBase()
+        self._slope_base = TimeBase()
+        self._reference_base = TimeBase()
+        self.time_base_restarts = 0
         self.zero_commands = 0  # control samples answered with zero torque (fault latched)
         self.saturated = 0  # control samples at the torque limit
         self._n_sliding = 2
@@ -160,14 +170,15 @@ class ControllerNode(Node):
         return [self.wheel_joints[self._left_index], self.wheel_joints[self._right_index]]
 
     # ------------------------------------------------------------------------------------
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, msg: JointState, info: object = None) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        t = time_from_ns(ns)
         try:
-            values = self._state_check.check_parts(
-                (msg.position, msg.velocity), (3, 3), msg.name, time_from_ns(ns),
-                allow_repeat=True,
-            )
+            values = self._admit(self._state_base, ns, start, info, lambda new: (
+                self._state_check.check_parts(
+                    (msg.position, msg.velocity), (3, 3), msg.name, t, allow_repeat=True,
+                    new_time_base=new)))
         except RejectedInput as exc:
             self._rejected(topics.ESTIMATED_STATE, exc)
             return
@@ -175,13 +186,14 @@ class ControllerNode(Node):
             _store(self._states, ns, values)
             self._try_compute(ns, start)
 
-    def _on_slope(self, msg: JointState) -> None:
+    def _on_slope(self, msg: JointState, info: object = None) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        t = time_from_ns(ns)
         try:
-            (alpha,) = self._slope_check.check(
-                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
-            )
+            (alpha,) = self._admit(self._slope_base, ns, start, info, lambda new: (
+                self._slope_check.check(
+                    msg.position, msg.name, t, allow_repeat=True, new_time_base=new)))
         except RejectedInput as exc:
             self._rejected(topics.ESTIMATED_SLOPE, exc)
             return
@@ -189,7 +201,7 @@ class ControllerNode(Node):
             _store(self._alphas, ns, alpha)
             self._try_compute(ns, start)
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
+    def _on_reference(self, msg: JointTrajectory, info: object = None) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         check = self._reference_check
@@ -197,10 +209,10 @@ class ControllerNode(Node):
             if len(msg.points) != 1:
                 raise check.reject('length', f'expected 1 trajectory point, got {len(msg.points)}')
             pt = msg.points[0]
-            p0, p1, p2, v0, v1, v2, a0, a1, a2 = check.check_parts(
-                (pt.positions, pt.velocities, pt.accelerations), (3, 3, 3), msg.joint_names,
-                time_from_ns(ns), allow_repeat=True,
-            )
+            p0, p1, p2, v0, v1, v2, a0, a1, a2 = self._admit(
+                self._reference_base, ns, start, info, lambda new: check.check_parts(
+                    (pt.positions, pt.velocities, pt.accelerations), (3, 3, 3),
+                    msg.joint_names, time_from_ns(ns), allow_repeat=True, new_time_base=new))
         except RejectedInput as exc:
             self._rejected(topics.REFERENCE, exc)
             return
@@ -209,6 +221,33 @@ class ControllerNode(Node):
                 time_from_ns(ns), (p0, v0, a0), (p1, v1, a1), (p2, v2, a2)
             ))
             self._try_compute(ns, start)
+
+    def _admit(self, base: TimeBase, ns: int, now: float, info: object,
+               check: Any) -> tuple[float, ...]:
+        """``check(new_time_base)`` through the stream's :class:`TimeBase`; the first input of
+        a new time base behind the last computed sample starts the controller over."""
+        values, new = base.admit(time_from_ns(ns), now, sequence_number(info), check)
+        if new and ns < self._last_ns:
+            self._follow_new_time_base(ns)
+        return values
+
+    def _follow_new_time_base(self, ns: int) -> None:
+        """A restarted driver: forget the old time base, clear a stale-estimate fault."""
+        self.time_base_restarts += 1
+        previous = time_from_ns(self._last_ns)
+        for buffer in (self._states, self._alphas, self._references):
+            buffer.clear()
+        self._last_ns = -1
+        latched = self.supervisor.latch.reason
+        if latched in (None, 'stale_estimate'):
+            # The silence was the restart itself; the stale checks re-arm with the next sample.
+            _, outcome = self.supervisor.reset(time.monotonic())
+        else:
+            outcome = f'fault {latched} stays latched until ~/reset'
+        self.get_logger().warning(
+            f'input stamped t = {time_from_ns(ns):.3f} s after t = {previous:.3f} s and a '
+            f'silence: a restarted driver; starting over on its time base ({outcome})'
+        )
 
     def _rejected(self, topic: str, exc: RejectedInput) -> None:
         """Count and warn; a non-finite or absurd estimate also latches the fault."""
@@ -325,6 +364,7 @@ class ControllerNode(Node):
             'fault_trips': latch.count,
             'zero_torque_samples': self.zero_commands,
             'saturated_samples': self.saturated,
+            'time_base_restarts': self.time_base_restarts,
             'torque_limit_Nm': self.torque_limit,
             'last_sample_age_s': f'{self.supervisor.stale_for(time.monotonic()):.3f}',
         }

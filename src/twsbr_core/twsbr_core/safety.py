@@ -65,14 +65,17 @@ class VectorCheck:
         now: float | None = None,
         *,
         allow_repeat: bool = False,
+        new_time_base: bool = False,
     ) -> tuple[float, ...]:
         """Return the values as floats, or raise :class:`RejectedInput` (and count it).
 
         ``stamp`` [s] must not go backwards (equal is allowed only with ``allow_repeat``) and
-        must not be older than ``max_age`` against ``now`` [s].
+        must not be older than ``max_age`` against ``now`` [s]. ``new_time_base``: the caller
+        knows the stamp starts a new time base (a restarted publisher), so it is not compared
+        with the last one.
         """
         try:
-            result = self._check(values, names, stamp, now, allow_repeat)
+            result = self._check(values, names, stamp, now, allow_repeat, new_time_base)
         except RejectedInput as exc:
             self.rejected[exc.reason] += 1
             raise
@@ -81,7 +84,7 @@ class VectorCheck:
             self._last_stamp = stamp
         return result
 
-    def _check(self, values, names, stamp, now, allow_repeat):  # noqa: ANN001, ANN202
+    def _check(self, values, names, stamp, now, allow_repeat, new_time_base):  # noqa: ANN001, ANN202
         if names is not None and self.names and list(names) != list(self.names):
             got = list(names[:8]) + (["..."] if len(names) > 8 else [])  # a flood: short text
             raise RejectedInput("names", f"expected {list(self.names)}, got {got}")
@@ -96,7 +99,7 @@ class VectorCheck:
         if stamp is not None:
             if not math.isfinite(stamp):
                 raise RejectedInput("stamp", f"non-finite stamp {stamp}")
-            last = self._last_stamp
+            last = None if new_time_base else self._last_stamp
             if last is not None and (stamp < last or (stamp == last and not allow_repeat)):
                 raise RejectedInput("stamp_order", f"stamp {stamp} after {last}")
             if last is not None and stamp - last > self.max_jump:
@@ -114,6 +117,7 @@ class VectorCheck:
         now: float | None = None,
         *,
         allow_repeat: bool = False,
+        new_time_base: bool = False,
     ) -> tuple[float, ...]:
         """:meth:`check` of several arrays of one message (e.g. JointState position and
         velocity), each of which must have its length in ``layout``; returns them joined."""
@@ -121,7 +125,8 @@ class VectorCheck:
             if len(part) != expected:
                 raise self.reject("length", f"array {i}: expected {expected}, got {len(part)}")
         joined = [v for part in parts for v in part]
-        return self.check(joined, names, stamp, now, allow_repeat=allow_repeat)
+        return self.check(joined, names, stamp, now, allow_repeat=allow_repeat,
+                          new_time_base=new_time_base)
 
     def reject(self, reason: str, detail: str) -> RejectedInput:
         """Count a rejection found outside :meth:`check`; returns the exception to raise."""

@@ -20,9 +20,15 @@ backwards or jump far ahead); a rejected message is counted by reason, warned ab
 dropouts (the model runs open-loop over the gap) and flags itself *degraded* for 1 s of sample
 time after a gap of more than 1.5 periods (:class:`twsbr_core.safety.DropoutMonitor`). An
 estimate that comes out non-finite or beyond sane bounds is never published: the observer is
-reset to its initial estimate at that measurement (counted, degraded). ``~/reset``
-(``std_srvs/Trigger``) resets the observer and forgets the last stamp. Status on
-``/diagnostics``.
+reset to its initial estimate at that measurement (counted, degraded).
+
+Recovery: a restarted driver stamps from its own start again. A measurement stamped far back
+after its stream went quiet (:class:`twsbr_common.recovery.TimeBase`) is a new time base: the
+observer re-initialises from it as at its own start (counted as ``time_base_restarts``), and
+``control_effort`` follows the new time base the same way. ``~/reset`` (``std_srvs/Trigger``)
+resets the observer and forgets the last stamp, but refuses while the loop runs healthily
+(:func:`twsbr_common.recovery.observer_reset_refusal`); ``~/force_reset`` resets it anyway
+(``twsbr-reset --observer``). Status on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from sensor_msgs.msg import JointState
 from twsbr_common import topics
 from twsbr_common.health import MAX_STAMP_JUMP_S, OK, WARN, NodeHealth, create_reset_service
 from twsbr_common.params import declare_parameters
+from twsbr_common.recovery import TimeBase, observer_reset_refusal, sequence_number
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -107,6 +114,8 @@ class ObserverNode(Node):
         # Bounds of what is published: x-hat, alpha-hat, P.
         self._estimate_check = VectorCheck(
             (), 8, POSITION_LIMITS + RATE_LIMITS + (SLOPE_LIMIT, GAIN_LIMIT))
+        self._measurement_base = TimeBase()
+        self._control_base = TimeBase()
         self.dropouts = DropoutMonitor(period=1.0 / self.scenario.control_rate)
         self.estimate_resets = 0
         self.resets = 0
@@ -116,6 +125,7 @@ class ObserverNode(Node):
         self._slope_msg = JointState(name=list(topics.SLOPE))
         self._state_pub = self.create_publisher(JointState, topics.ESTIMATED_STATE, DATA_QOS)
         self._slope_pub = self.create_publisher(JointState, topics.ESTIMATED_SLOPE, DATA_QOS)
+        # Two-argument callbacks: rclpy passes the MessageInfo (publication sequence number).
         self.create_subscription(
             JointState, topics.MEASURED_POSITIONS, self._on_measurement, DATA_QOS
         )
@@ -124,23 +134,35 @@ class ObserverNode(Node):
         if self.wait_for_command:
             self.create_timer(WAIT_CHECK_PERIOD_S, self._on_wait_check, clock=self._steady)
         create_reset_service(self, self.reset)
+        create_reset_service(self, lambda: self.reset(force=True), '~/force_reset')
 
     # ------------------------------------------------------------------------------------
-    def _on_measurement(self, msg: JointState) -> None:
+    def _on_measurement(self, msg: JointState, info: object = None) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         if len(self._pending) >= MAX_BUFFERED:  # a legitimate graph has one or two waiting
             self.health.rejected(topics.MEASURED_POSITIONS, self._measurement_check.reject(
                 'queue_full', f'{MAX_BUFFERED} samples already wait for their commands'))
             return
+        t = time_from_ns(ns)
         try:
             # Equal stamps pass: a resend (lockstep republishes a sample) is answered below.
-            x, psi, delta = self._measurement_check.check(
-                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
+            (x, psi, delta), restarted = self._measurement_base.admit(
+                t, start, sequence_number(info),
+                lambda new: self._measurement_check.check(
+                    msg.position, msg.name, t, allow_repeat=True, new_time_base=new),
             )
         except RejectedInput as exc:
             self.health.rejected(topics.MEASURED_POSITIONS, exc)
             return
+        if restarted:
+            before = time_from_ns(self._last_ns or 0)
+            self.get_logger().warning(
+                f'measurement stamped t = {t:.3f} s after t = {before:.3f} s and a silence: '
+                'a restarted driver; re-initialising from it '
+                f'({self._measurement_base.restarts} so far)'
+            )
+            self._start_over()
         self._last_measurement_wall = start
         if self._last_ns is not None and ns <= self._last_ns:
             if ns == self._last_ns and self._have_estimate:
@@ -151,11 +173,14 @@ class ObserverNode(Node):
         self._pending.append((ns, (x, psi, delta), start))
         self._process()
 
-    def _on_control(self, msg: JointState) -> None:
+    def _on_control(self, msg: JointState, info: object = None) -> None:
         ns = stamp_ns(msg.header.stamp)
+        t = time_from_ns(ns)
         try:
-            c_psi, c_delta, _, _ = self._control_check.check(
-                msg.effort, msg.name[:2], time_from_ns(ns), allow_repeat=True
+            (c_psi, c_delta, _, _), _ = self._control_base.admit(
+                t, time.monotonic(), sequence_number(info),
+                lambda new: self._control_check.check(
+                    msg.effort, msg.name[:2], t, allow_repeat=True, new_time_base=new),
             )
         except RejectedInput as exc:
             self.health.rejected(topics.CONTROL_EFFORT, exc)
@@ -247,18 +272,33 @@ class ObserverNode(Node):
             gain = 0.0  # the linear baseline observer has no adaptation gain (NaN by design)
         self._estimate_check.check((*estimate.state, estimate.alpha, gain))
 
-    def reset(self) -> tuple[bool, str]:
-        """``~/reset``: back to the initial estimate; the next measurement starts over."""
+    def reset(self, *, force: bool = False) -> tuple[bool, str]:
+        """``~/reset``: back to the initial estimate; the next measurement starts over.
+
+        Refused while the loop runs healthily unless ``force`` (``~/force_reset``).
+        """
+        last = self._last_measurement_wall
+        age = None if last is None else time.monotonic() - last
+        refusal = observer_reset_refusal(age, self._have_estimate, self.dropouts.degraded)
+        if refusal is not None and not force:
+            return False, refusal
+        self._start_over()
+        self._measurement_base.reset()
+        self.resets += 1
+        return True, 'observer reset to its initial estimate'
+
+    def _start_over(self) -> None:
+        """Initial estimate, no stamps, no commands: the next measurement is a first one."""
         self.observer.reset()
         self._last_ns = None
         self._pending.clear()
         self._controls.clear()
+        self._latest_control = (0.0, 0.0)
         self._have_estimate = False
         for check in (self._measurement_check, self._control_check):
             check.reset()
+        self._control_base.reset()
         self.dropouts.reset()
-        self.resets += 1
-        return True, 'observer reset to its initial estimate'
 
     def _status(self) -> tuple[bytes, str, dict[str, object]]:
         values: dict[str, object] = {
@@ -267,6 +307,7 @@ class ObserverNode(Node):
             'missing_samples': self.dropouts.missing,
             'estimate_resets': self.estimate_resets,
             'resets': self.resets,
+            'time_base_restarts': self._measurement_base.restarts,
             'pending_measurements': len(self._pending),
         }
         last = self._last_measurement_wall

@@ -9,8 +9,10 @@ equilibrium pitch for alpha-hat (``exact``) or eq. (18) (``paper``).
 
 Safety: ``estimated_slope`` is validated (name, length, NaN/Inf, |alpha| <= pi/2, stamps
 that go backwards or jump far ahead); a rejected message is counted by reason and warned
-about (throttled), and no reference goes out for it. ``~/reset`` (``std_srvs/Trigger``)
-forgets the last stamp. Status on ``/diagnostics``.
+about (throttled), and no reference goes out for it. Estimates stamped far back after a
+silence are a new time base (a restarted driver, :class:`twsbr_common.recovery.TimeBase`) and
+accepted (counted as ``time_base_restarts``). ``~/reset`` (``std_srvs/Trigger``) forgets the
+last stamp. Status on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from twsbr_common import topics
-from twsbr_common.health import MAX_STAMP_JUMP_S, NodeHealth, create_reset_service
+from twsbr_common.health import MAX_STAMP_JUMP_S, OK, NodeHealth, create_reset_service
 from twsbr_common.params import declare_parameters
+from twsbr_common.recovery import TimeBase, sequence_number
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -53,18 +56,22 @@ class ReferenceNode(Node):
         self._msg = JointTrajectory(joint_names=list(topics.COORDINATES))
         self._point = JointTrajectoryPoint()
         self._pub = self.create_publisher(JointTrajectory, topics.REFERENCE, DATA_QOS)
-        self.health = NodeHealth(self)
+        self._slope_base = TimeBase()
+        self.health = NodeHealth(self, self._status)
         self._slope_check = self.health.input(topics.ESTIMATED_SLOPE, VectorCheck(
             topics.SLOPE, 1, (SLOPE_LIMIT,), max_jump=MAX_STAMP_JUMP_S))
         self.create_subscription(JointState, topics.ESTIMATED_SLOPE, self._on_slope, DATA_QOS)
         create_reset_service(self, self.reset)
 
-    def _on_slope(self, msg: JointState) -> None:
+    def _on_slope(self, msg: JointState, info: object = None) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        t = time_from_ns(ns)
         try:
-            (alpha,) = self._slope_check.check(
-                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
+            (alpha,), _ = self._slope_base.admit(
+                t, start, sequence_number(info),
+                lambda new: self._slope_check.check(
+                    msg.position, msg.name, t, allow_repeat=True, new_time_base=new),
             )
         except RejectedInput as exc:
             self.health.rejected(topics.ESTIMATED_SLOPE, exc)
@@ -84,7 +91,11 @@ class ReferenceNode(Node):
     def reset(self) -> tuple[bool, str]:
         """``~/reset``: accept any next stamp (the reference itself is stateless)."""
         self._slope_check.reset()
+        self._slope_base.reset()
         return True, 'reference: stamp order reset'
+
+    def _status(self) -> tuple[bytes, str, dict[str, object]]:
+        return OK, '', {'time_base_restarts': self._slope_base.restarts}
 
 
 def main(argv: list[str] | None = None) -> int:
