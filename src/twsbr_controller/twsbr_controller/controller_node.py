@@ -85,6 +85,8 @@ from twsbr_core.safety import (
 )
 from twsbr_core.timebase import time_from_ns
 
+from .design_cache import with_designs
+
 #: Period [s] of the steady-clock estimate watchdog (realtime); while a fault is latched
 #: and no sample arrives, zero torque is re-sent at this period.
 WATCHDOG_PERIOD_S = 0.05
@@ -122,7 +124,8 @@ class ControllerNode(Node):
         self.fall_pitch = params['fall_pitch']
         self._left_index, self._right_index = topics.wheel_order(self.wheel_joints)
         self.scenario = params.scenario
-        self.controller = build_controller(self.scenario)
+        # A restart reads the law's design back instead of importing scipy.signal again.
+        self.controller = with_designs(lambda: build_controller(self.scenario))
         self.torque_limit = self.scenario.controller.torque_limit
         self._stamp_clock = declare_clock_from_stamps(self)
         self._wall_time = not use_sim_time(self)

@@ -106,6 +106,18 @@ def reaching(s: float, k: float, epsilon: float, beta: float) -> float:
     return kernels.reaching(float(s), float(k), float(epsilon), float(beta))
 
 
+#: Coupled-surface designs already computed, by :func:`surface_key`. The design needs
+#: scipy.signal, whose import is most of a controller process's start-up; a caller that keeps
+#: designs across processes (the controller node's design cache) fills this before building.
+SURFACE_DESIGNS: dict[str, tuple[float, float, float]] = {}
+
+
+def surface_key(model: PlantModel, poles: Sequence[float], alpha: float = 0.0) -> str:
+    """Everything :func:`coupled_surface_coefficients` depends on, exactly (float repr)."""
+    return repr((type(model).__qualname__, model.params, tuple(float(p) for p in poles),
+                 float(alpha)))
+
+
 def coupled_surface_coefficients(
     model: PlantModel, poles: Sequence[float], alpha: float = 0.0
 ) -> tuple[float, float, float]:
@@ -118,6 +130,10 @@ def coupled_surface_coefficients(
     s ~ w + K [x, z, psi], normalized so psi' has coefficient 1. On s = 0 the errors then
     decay with exactly the chosen ``poles``.
     """
+    key = surface_key(model, poles, alpha)
+    known = SURFACE_DESIGNS.get(key)
+    if known is not None:
+        return known
     # scipy.signal takes about 0.9 s to import: only the controller's construction needs it,
     # not every process that reads a scenario (sim, observer, reference, recorder).
     from scipy.signal import place_poles
@@ -142,7 +158,9 @@ def coupled_surface_coefficients(
     scale = 1.0 - k2 * ratio
     if abs(scale) < 1e-9:
         raise ValueError("sliding poles give a surface without psi' (degenerate); choose others")
-    return k1 / scale, k2 / scale, k3 / scale
+    design = (k1 / scale, k2 / scale, k3 / scale)
+    SURFACE_DESIGNS[key] = design
+    return design
 
 
 class ControlLaw:
