@@ -173,7 +173,7 @@ class ControllerNode(Node):
         return [self.wheel_joints[self._left_index], self.wheel_joints[self._right_index]]
 
     # ------------------------------------------------------------------------------------
-    def _on_state(self, msg: JointState, info: object = None) -> None:
+    def _on_state(self, msg: JointState, info: dict) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
@@ -189,7 +189,7 @@ class ControllerNode(Node):
             _store(self._states, ns, values)
             self._try_compute(ns, start)
 
-    def _on_slope(self, msg: JointState, info: object = None) -> None:
+    def _on_slope(self, msg: JointState, info: dict) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
@@ -204,7 +204,7 @@ class ControllerNode(Node):
             _store(self._alphas, ns, alpha)
             self._try_compute(ns, start)
 
-    def _on_reference(self, msg: JointTrajectory, info: object = None) -> None:
+    def _on_reference(self, msg: JointTrajectory, info: dict) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         check = self._reference_check

@@ -125,7 +125,8 @@ class ObserverNode(Node):
         self._slope_msg = JointState(name=list(topics.SLOPE))
         self._state_pub = self.create_publisher(JointState, topics.ESTIMATED_STATE, DATA_QOS)
         self._slope_pub = self.create_publisher(JointState, topics.ESTIMATED_SLOPE, DATA_QOS)
-        # Two-argument callbacks: rclpy passes the MessageInfo (publication sequence number).
+        # Two-argument callbacks get the MessageInfo (publication sequence number); rclpy
+        # passes it only when the second parameter has no default.
         self.create_subscription(
             JointState, topics.MEASURED_POSITIONS, self._on_measurement, DATA_QOS
         )
@@ -137,7 +138,7 @@ class ObserverNode(Node):
         create_reset_service(self, lambda: self.reset(force=True), '~/force_reset')
 
     # ------------------------------------------------------------------------------------
-    def _on_measurement(self, msg: JointState, info: object = None) -> None:
+    def _on_measurement(self, msg: JointState, info: dict) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         if len(self._pending) >= MAX_BUFFERED:  # a legitimate graph has one or two waiting
@@ -173,7 +174,7 @@ class ObserverNode(Node):
         self._pending.append((ns, (x, psi, delta), start))
         self._process()
 
-    def _on_control(self, msg: JointState, info: object = None) -> None:
+    def _on_control(self, msg: JointState, info: dict) -> None:
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
         try:

@@ -63,7 +63,7 @@ class ReferenceNode(Node):
         self.create_subscription(JointState, topics.ESTIMATED_SLOPE, self._on_slope, DATA_QOS)
         create_reset_service(self, self.reset)
 
-    def _on_slope(self, msg: JointState, info: object = None) -> None:
+    def _on_slope(self, msg: JointState, info: dict) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
