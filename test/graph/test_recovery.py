@@ -37,6 +37,7 @@ def test_simulator_restart_is_followed_by_balance_without_a_reset(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
     sim_log = tmp_path / "sim_restarted.log"
+    seen: dict[str, object] = {}
 
     def kill_and_restart(probe, procs) -> dict[str, float]:  # noqa: ANN001
         deadline = time.monotonic() + 30.0
@@ -52,6 +53,7 @@ def test_simulator_restart_is_followed_by_balance_without_a_reset(
                                         stderr=subprocess.STDOUT, text=True)  # fmt: skip
         # Wait for the new run's sample 0 (ground truth stamped 0 after the kill).
         n = len(probe.psi)
+        seen.update(probe=probe, restart_index=n)
         while time.monotonic() < start + 60.0 and not any(
             t == 0.0 for t, _ in probe.psi[n:]
         ):
@@ -63,6 +65,14 @@ def test_simulator_restart_is_followed_by_balance_without_a_reset(
     restarted = sim_log.read_text()
     logs = "\n".join(f"--- {n}\n{t[-2500:]}" for n, t in result.stderr.items())
     logs += f"\n--- restarted sim\n{restarted[-2500:]}"
+    if "probe" in seen:  # max |psi| [rad] per second of each run, for the failure message
+        psi = seen["probe"].psi
+        cut = seen["restart_index"]
+        for name, run in (("first run", psi[:cut]), ("new run", psi[cut:])):
+            per_second = {}
+            for t, value in run:
+                per_second[int(t)] = max(per_second.get(int(t), 0.0), abs(value))
+            logs += f"\n--- {name}: max |psi| per second {per_second}"
     assert result.extra["killed_at"] >= KILL_AT_S, logs
     for text in [restarted, *result.stderr.values()]:
         assert "Traceback" not in text, logs
@@ -71,9 +81,9 @@ def test_simulator_restart_is_followed_by_balance_without_a_reset(
     assert "loop closed" in restarted, logs
     diagnostics = result.diagnostics
     controller, observer = diagnostics["twsbr_controller"], diagnostics["twsbr_observer"]
-    assert controller["fault"] == "none", (controller, logs)
-    assert not result.fell, diagnostics["twsbr_sim"]
-    assert result.psi_final_max < BALANCED_PSI, result.psi_final_max
+    assert controller["fault"] == "none", f"{controller}\n{diagnostics['twsbr_sim']}\n{logs}"
+    assert not result.fell, f"{diagnostics['twsbr_sim']}\n{logs}"
+    assert result.psi_final_max < BALANCED_PSI, f"{result.psi_final_max}\n{logs}"
     assert result.max_applied_torque <= TORQUE_LIMIT
     # Each node followed the new time base exactly once, and rejected nothing for it.
     for node in ("twsbr_observer", "twsbr_reference", "twsbr_controller"):

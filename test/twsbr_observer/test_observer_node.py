@@ -236,34 +236,3 @@ def test_observer_follows_a_restarted_driver_and_refuses_a_reset_mid_run(
     finally:
         h.close()
 
-
-def test_observer_tells_a_new_publisher_by_its_sequence_number(context: Context) -> None:
-    """A restart shortly after the start lies less than RESTART_BACK_S back: the publication
-    sequence number (rclpy MessageInfo) going down, a new publisher, makes it a new time base;
-    the same stamps from the old publisher stay rejected."""
-    node = ObserverNode(context=context)
-    h = Harness(context, node)
-    try:
-        states = h.sub(JointState, topics.ESTIMATED_STATE)
-        old = h.pub(JointState, topics.MEASURED_POSITIONS)
-        assert h.spin_until(lambda: old.get_subscription_count() >= 1
-                            and h.probe.count_publishers(topics.ESTIMATED_STATE) >= 1)
-        time.sleep(0.3)
-        for k in range(40):  # t = 0 ... 0.195 s
-            old.publish(joint_state(k * STEP_NS, NAMES, (0.0, 0.05, 0.0)))
-        assert h.spin_until(lambda: len(states) >= 40)
-        time.sleep(0.5)  # quiet
-        old.publish(joint_state(0, NAMES, (0.0, 0.05, 0.0)))  # the same publisher, t = 0
-        check = node._measurement_check
-        assert h.spin_until(lambda: check.rejected_total >= 1)
-        assert dict(check.rejected) == {"stamp_order": 1}
-        h.probe.destroy_publisher(old)
-        new = h.pub(JointState, topics.MEASURED_POSITIONS)
-        assert h.spin_until(lambda: new.get_subscription_count() >= 1)
-        time.sleep(0.5)
-        new.publish(joint_state(0, NAMES, (0.0, 0.02, 0.0)))  # its sequence number: 1
-        assert h.spin_until(lambda: len(states) >= 41)
-        assert states[-1].header.stamp.nanosec == 0
-        assert node._measurement_base.restarts == 1 and check.rejected_total == 1
-    finally:
-        h.close()

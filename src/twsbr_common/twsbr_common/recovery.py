@@ -7,11 +7,17 @@ input checks (:class:`twsbr_core.safety.VectorCheck`) would reject it (``stamp_o
 :class:`TimeBase` tells such a restart from a reordered, duplicated or injected message:
 
 * the stamp lies more than ``back`` seconds behind the last accepted one (the graph reorders by
-  a few periods at most), or behind it at all while the publication sequence number went down
-  (rclpy ``MessageInfo``: a new publisher counts from 1 again); and
+  a few periods at most); and
 * the stream went quiet first: no message was accepted for ``quiet`` seconds of wall time (the
   old publisher is gone). A message stamped in the past while the stream is alive is an
   impostor or a stray, and stays rejected.
+
+The publisher itself is not asked: rclpy's ``MessageInfo`` (whose
+``publication_sequence_number`` starts at 1 again for a new publisher) reaches only callbacks
+with a second argument, and rclpy's ``EventsExecutor``, the nodes' default, then fails in
+``spin`` ("SystemError: null argument to internal routine", rclpy 7.1). So a driver restarted
+less than ``back`` seconds into its run is not told apart; its samples stay rejected until it
+has run past the old stamps or ``twsbr-reset`` is called.
 
 The node then re-initialises from that message, as at its own start, and counts it.
 
@@ -35,8 +41,9 @@ RESTART_BACK_S = 0.5
 #: driver takes over a second to come up, while a live stream at 200 Hz is never quiet for
 #: 0.3 s unless it stalls.
 RESTART_QUIET_S = 0.3
-#: The observer counts as running while its last measurement is at most this old [s, wall].
-RUNNING_WITHIN_S = 0.5
+#: The observer counts as running while its last measurement is at most this old [s, wall]:
+#: its diagnostics call a longer silence a warning (``observer_node.SILENCE_WARN_S``).
+RUNNING_WITHIN_S = 1.0
 
 
 @dataclass
@@ -53,61 +60,41 @@ class TimeBase:
     quiet: float = RESTART_QUIET_S
     restarts: int = 0
     _stamp: float | None = None
-    _sequence: int | None = None
     _wall: float | None = None
 
-    def is_new(self, stamp: float, now: float, sequence: int | None = None) -> bool:
-        """Would a message stamped ``stamp`` [s], received at ``now`` [s, wall], with
-        publication sequence number ``sequence`` (None: unknown) start a new time base?
-
-        Changes nothing: call :meth:`accepted` (or :meth:`restarted`) once it passed its checks.
-        """
+    def is_new(self, stamp: float, now: float) -> bool:
+        """Would a message stamped ``stamp`` [s], received at ``now`` [s, wall], start a new
+        time base? Changes nothing: :meth:`accepted` / :meth:`restarted` record it."""
         last = self._stamp
-        if last is None or stamp >= last:
+        if last is None or last - stamp <= self.back:
             return False
-        if self._wall is not None and now - self._wall < self.quiet:
-            return False  # the old publisher is still talking
-        if last - stamp > self.back:
-            return True
-        return sequence is not None and self._sequence is not None and sequence < self._sequence
+        return self._wall is None or now - self._wall >= self.quiet
 
-    def accepted(self, stamp: float, now: float, sequence: int | None = None) -> None:
+    def accepted(self, stamp: float, now: float) -> None:
         """A message of the stream passed its checks (with :meth:`is_new` false)."""
         self._stamp = stamp
         self._wall = now
-        if sequence is not None:
-            self._sequence = sequence
 
-    def restarted(self, stamp: float, now: float, sequence: int | None = None) -> None:
+    def restarted(self, stamp: float, now: float) -> None:
         """The message for which :meth:`is_new` was true passed its checks: a new time base."""
         self.restarts += 1
-        self.accepted(stamp, now, sequence)
+        self.accepted(stamp, now)
 
-    def admit(
-        self, stamp: float, now: float, sequence: int | None, check: Callable[[bool], T]
-    ) -> tuple[T, bool]:
+    def admit(self, stamp: float, now: float, check: Callable[[bool], T]) -> tuple[T, bool]:
         """Run the message's ``check(new_time_base)`` (which raises on a rejected message) and
         record it; returns (what the check returned, whether it started a new time base)."""
-        new = self.is_new(stamp, now, sequence)
+        new = self.is_new(stamp, now)
         result = check(new)
         if new:
-            self.restarted(stamp, now, sequence)
+            self.restarted(stamp, now)
         else:
-            self.accepted(stamp, now, sequence)
+            self.accepted(stamp, now)
         return result, new
 
     def reset(self) -> None:
         """Forget the stream (after ``~/reset``): its next message is a first one."""
         self._stamp = None
-        self._sequence = None
         self._wall = None
-
-
-def sequence_number(info: object) -> int | None:
-    """The publication sequence number of an rclpy ``MessageInfo`` (a dict), if the middleware
-    gives one (None otherwise)."""
-    value = info.get('publication_sequence_number') if isinstance(info, dict) else None
-    return value if isinstance(value, int) and value > 0 else None
 
 
 def observer_reset_refusal(

@@ -61,7 +61,7 @@ from twsbr_common.health import (
     create_reset_service,
 )
 from twsbr_common.params import declare_parameters
-from twsbr_common.recovery import TimeBase, sequence_number
+from twsbr_common.recovery import TimeBase
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -142,6 +142,7 @@ class ControllerNode(Node):
         self._slope_base = TimeBase()
         self._reference_base = TimeBase()
         self.time_base_restarts = 0
+        self._warned_trips = 0  # latch trips already logged
         self.zero_commands = 0  # control samples answered with zero torque (fault latched)
         self.saturated = 0  # control samples at the torque limit
         self._n_sliding = 2
@@ -173,12 +174,12 @@ class ControllerNode(Node):
         return [self.wheel_joints[self._left_index], self.wheel_joints[self._right_index]]
 
     # ------------------------------------------------------------------------------------
-    def _on_state(self, msg: JointState, info: dict) -> None:
+    def _on_state(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
         try:
-            values = self._admit(self._state_base, ns, start, info, lambda new: (
+            values = self._admit(self._state_base, ns, start, lambda new: (
                 self._state_check.check_parts(
                     (msg.position, msg.velocity), (3, 3), msg.name, t, allow_repeat=True,
                     new_time_base=new)))
@@ -189,12 +190,12 @@ class ControllerNode(Node):
             _store(self._states, ns, values)
             self._try_compute(ns, start)
 
-    def _on_slope(self, msg: JointState, info: dict) -> None:
+    def _on_slope(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
         try:
-            (alpha,) = self._admit(self._slope_base, ns, start, info, lambda new: (
+            (alpha,) = self._admit(self._slope_base, ns, start, lambda new: (
                 self._slope_check.check(
                     msg.position, msg.name, t, allow_repeat=True, new_time_base=new)))
         except RejectedInput as exc:
@@ -204,7 +205,7 @@ class ControllerNode(Node):
             _store(self._alphas, ns, alpha)
             self._try_compute(ns, start)
 
-    def _on_reference(self, msg: JointTrajectory, info: dict) -> None:
+    def _on_reference(self, msg: JointTrajectory) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         check = self._reference_check
@@ -213,7 +214,7 @@ class ControllerNode(Node):
                 raise check.reject('length', f'expected 1 trajectory point, got {len(msg.points)}')
             pt = msg.points[0]
             p0, p1, p2, v0, v1, v2, a0, a1, a2 = self._admit(
-                self._reference_base, ns, start, info, lambda new: check.check_parts(
+                self._reference_base, ns, start, lambda new: check.check_parts(
                     (pt.positions, pt.velocities, pt.accelerations), (3, 3, 3),
                     msg.joint_names, time_from_ns(ns), allow_repeat=True, new_time_base=new))
         except RejectedInput as exc:
@@ -225,11 +226,10 @@ class ControllerNode(Node):
             ))
             self._try_compute(ns, start)
 
-    def _admit(self, base: TimeBase, ns: int, now: float, info: object,
-               check: Any) -> tuple[float, ...]:
+    def _admit(self, base: TimeBase, ns: int, now: float, check: Any) -> tuple[float, ...]:
         """``check(new_time_base)`` through the stream's :class:`TimeBase`; the first input of
         a new time base behind the last computed sample starts the controller over."""
-        values, new = base.admit(time_from_ns(ns), now, sequence_number(info), check)
+        values, new = base.admit(time_from_ns(ns), now, check)
         if new and ns < self._last_ns:
             self._follow_new_time_base(ns)
         return values
@@ -324,12 +324,14 @@ class ControllerNode(Node):
         self._last_publish_wall = time.monotonic()
 
     def _fault_warning(self) -> None:
-        self.get_logger().warning(
-            f'fault latched ({self.supervisor.latch.reason}): commanding zero wheel torque '
-            'until ~/reset',
-            throttle_duration_sec=5.0,
-            throttle_time_source_type=self._steady,
-        )
+        latch = self.supervisor.latch
+        text = f'fault latched ({latch.reason}): commanding zero wheel torque until ~/reset'
+        if latch.count != self._warned_trips:  # each trip once, then throttled reminders
+            self._warned_trips = latch.count
+            self.get_logger().warning(f'{text} (trip {latch.count})')
+            return
+        self.get_logger().warning(text, throttle_duration_sec=5.0,
+                                  throttle_time_source_type=self._steady)
 
     def _on_watchdog(self) -> None:
         """Wall time only: latch on a stale estimate; keep zero on the wire while latched."""

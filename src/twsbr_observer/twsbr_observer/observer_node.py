@@ -44,7 +44,7 @@ from sensor_msgs.msg import JointState
 from twsbr_common import topics
 from twsbr_common.health import MAX_STAMP_JUMP_S, OK, WARN, NodeHealth, create_reset_service
 from twsbr_common.params import declare_parameters
-from twsbr_common.recovery import TimeBase, observer_reset_refusal, sequence_number
+from twsbr_common.recovery import TimeBase, observer_reset_refusal
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -125,8 +125,6 @@ class ObserverNode(Node):
         self._slope_msg = JointState(name=list(topics.SLOPE))
         self._state_pub = self.create_publisher(JointState, topics.ESTIMATED_STATE, DATA_QOS)
         self._slope_pub = self.create_publisher(JointState, topics.ESTIMATED_SLOPE, DATA_QOS)
-        # Two-argument callbacks get the MessageInfo (publication sequence number); rclpy
-        # passes it only when the second parameter has no default.
         self.create_subscription(
             JointState, topics.MEASURED_POSITIONS, self._on_measurement, DATA_QOS
         )
@@ -138,7 +136,7 @@ class ObserverNode(Node):
         create_reset_service(self, lambda: self.reset(force=True), '~/force_reset')
 
     # ------------------------------------------------------------------------------------
-    def _on_measurement(self, msg: JointState, info: dict) -> None:
+    def _on_measurement(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         if len(self._pending) >= MAX_BUFFERED:  # a legitimate graph has one or two waiting
@@ -149,7 +147,7 @@ class ObserverNode(Node):
         try:
             # Equal stamps pass: a resend (lockstep republishes a sample) is answered below.
             (x, psi, delta), restarted = self._measurement_base.admit(
-                t, start, sequence_number(info),
+                t, start,
                 lambda new: self._measurement_check.check(
                     msg.position, msg.name, t, allow_repeat=True, new_time_base=new),
             )
@@ -174,12 +172,12 @@ class ObserverNode(Node):
         self._pending.append((ns, (x, psi, delta), start))
         self._process()
 
-    def _on_control(self, msg: JointState, info: dict) -> None:
+    def _on_control(self, msg: JointState) -> None:
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
         try:
             (c_psi, c_delta, _, _), _ = self._control_base.admit(
-                t, time.monotonic(), sequence_number(info),
+                t, time.monotonic(),
                 lambda new: self._control_check.check(
                     msg.effort, msg.name[:2], t, allow_repeat=True, new_time_base=new),
             )

@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from twsbr_common import topics
 from twsbr_common.health import MAX_STAMP_JUMP_S, OK, NodeHealth, create_reset_service
 from twsbr_common.params import declare_parameters
-from twsbr_common.recovery import TimeBase, sequence_number
+from twsbr_common.recovery import TimeBase
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -63,13 +63,13 @@ class ReferenceNode(Node):
         self.create_subscription(JointState, topics.ESTIMATED_SLOPE, self._on_slope, DATA_QOS)
         create_reset_service(self, self.reset)
 
-    def _on_slope(self, msg: JointState, info: dict) -> None:
+    def _on_slope(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         t = time_from_ns(ns)
         try:
             (alpha,), _ = self._slope_base.admit(
-                t, start, sequence_number(info),
+                t, start,
                 lambda new: self._slope_check.check(
                     msg.position, msg.name, t, allow_repeat=True, new_time_base=new),
             )
