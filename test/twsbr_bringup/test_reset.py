@@ -36,20 +36,26 @@ def test_reset_keeps_a_healthy_observer_unless_asked(
     stop, feeding = threading.Event(), threading.Event()
     feeding.set()
     sent = [0]
-    spinner = None
+    spinner = feeder = None
 
-    def spin() -> None:  # a running loop: a measurement every 5 ms, the robot held still
+    def spin() -> None:  # the nodes, on their own thread
+        while not stop.is_set():
+            h.executor.spin_once(timeout_sec=0.05)
+
+    def feed() -> None:  # a running loop: a measurement every 5 ms, the robot held still
         while not stop.is_set():
             if feeding.is_set():
                 meas.publish(joint_state(sent[0] * STEP_NS, NAMES, (0.0, 0.05, 0.0)))
                 sent[0] += 1
-            h.executor.spin_once(timeout_sec=0.005)
+            time.sleep(0.005)
 
     try:
         assert h.spin_until(lambda: meas.get_subscription_count() >= 1)
         time.sleep(0.3)
         spinner = threading.Thread(target=spin, daemon=True)
         spinner.start()
+        feeder = threading.Thread(target=feed, daemon=True)
+        feeder.start()
         assert_eventually(lambda: observer._have_estimate)
 
         # The observer refuses, says why and how; the reference is still reset; exit status 1.
@@ -76,8 +82,9 @@ def test_reset_keeps_a_healthy_observer_unless_asked(
         assert observer.resets == 2
     finally:
         stop.set()
-        if spinner is not None:
-            spinner.join(timeout=5.0)
+        for thread in (spinner, feeder):
+            if thread is not None:
+                thread.join(timeout=5.0)
         reference.destroy_node()
         h.close()
 
