@@ -17,8 +17,6 @@
   <exec_depend>twsbr_reference</exec_depend>
   <exec_depend>twsbr_ros2_control</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>

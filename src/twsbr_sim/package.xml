@@ -11,8 +11,6 @@
 
   <exec_depend>twsbr_common</exec_depend>
   <exec_depend>twsbr_core</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
 

@@ -36,6 +36,11 @@ robot is down, and the stale checks re-arm with the next control sample. The per
 and zero). Status on ``/diagnostics``; with ``control.law: mpc`` also the MPC's solve time
 (p50 / p99 / max over the samples since the last status) and its fallbacks to the LQR command
 (a failed solve; on wall time, a solve longer than ``mpc_time_budget``).
+
+Recovery: an input stamped far back after a silence of its stream is a restarted driver's new
+time base (:class:`twsbr_common.recovery.TimeBase`): the controller drops what it paired from
+the old one, starts over from the new stamps (counted as ``time_base_restarts``) and clears a
+latched ``stale_estimate`` (the silence of the restart itself); any other fault stays latched.
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ from twsbr_common.health import (
     create_reset_service,
 )
 from twsbr_common.params import declare_parameters
+from twsbr_common.recovery import TimeBase
 from twsbr_common.runtime import (
     DATA_QOS,
     declare_clock_from_stamps,
@@ -80,6 +86,8 @@ from twsbr_core.safety import (
     clamp_torques,
 )
 from twsbr_core.timebase import time_from_ns
+
+from .design_cache import with_designs
 
 #: Period [s] of the steady-clock estimate watchdog (realtime); while a fault is latched
 #: and no sample arrives, zero torque is re-sent at this period.
@@ -121,7 +129,8 @@ class ControllerNode(Node):
         self.fall_pitch = params['fall_pitch']
         self._left_index, self._right_index = topics.wheel_order(self.wheel_joints)
         self.scenario = params.scenario
-        self.controller = build_controller(self.scenario)
+        # A restart reads the law's design back instead of importing scipy.signal again.
+        self.controller = with_designs(lambda: build_controller(self.scenario))
         self.torque_limit = self.scenario.controller.torque_limit
         self._stamp_clock = declare_clock_from_stamps(self)
         self._wall_time = not use_sim_time(self)
@@ -139,6 +148,11 @@ class ControllerNode(Node):
         self._reference_check = self.health.input(topics.REFERENCE, VectorCheck(
             topics.COORDINATES, 9, POSITION_LIMITS + RATE_LIMITS + ACCELERATION_LIMITS,
             max_jump=MAX_STAMP_JUMP_S))
+        self._state_base = TimeBase()
+        self._slope_base = TimeBase()
+        self._reference_base = TimeBase()
+        self.time_base_restarts = 0
+        self._warned_trips = 0  # latch trips already logged
         self.zero_commands = 0  # control samples answered with zero torque (fault latched)
         self.saturated = 0  # control samples at the torque limit
         self._n_sliding = 2
@@ -173,11 +187,12 @@ class ControllerNode(Node):
     def _on_state(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        t = time_from_ns(ns)
         try:
-            values = self._state_check.check_parts(
-                (msg.position, msg.velocity), (3, 3), msg.name, time_from_ns(ns),
-                allow_repeat=True,
-            )
+            values = self._admit(self._state_base, ns, start, lambda new: (
+                self._state_check.check_parts(
+                    (msg.position, msg.velocity), (3, 3), msg.name, t, allow_repeat=True,
+                    new_time_base=new)))
         except RejectedInput as exc:
             self._rejected(topics.ESTIMATED_STATE, exc)
             return
@@ -188,10 +203,11 @@ class ControllerNode(Node):
     def _on_slope(self, msg: JointState) -> None:
         start = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
+        t = time_from_ns(ns)
         try:
-            (alpha,) = self._slope_check.check(
-                msg.position, msg.name, time_from_ns(ns), allow_repeat=True
-            )
+            (alpha,) = self._admit(self._slope_base, ns, start, lambda new: (
+                self._slope_check.check(
+                    msg.position, msg.name, t, allow_repeat=True, new_time_base=new)))
         except RejectedInput as exc:
             self._rejected(topics.ESTIMATED_SLOPE, exc)
             return
@@ -207,10 +223,10 @@ class ControllerNode(Node):
             if len(msg.points) != 1:
                 raise check.reject('length', f'expected 1 trajectory point, got {len(msg.points)}')
             pt = msg.points[0]
-            p0, p1, p2, v0, v1, v2, a0, a1, a2 = check.check_parts(
-                (pt.positions, pt.velocities, pt.accelerations), (3, 3, 3), msg.joint_names,
-                time_from_ns(ns), allow_repeat=True,
-            )
+            p0, p1, p2, v0, v1, v2, a0, a1, a2 = self._admit(
+                self._reference_base, ns, start, lambda new: check.check_parts(
+                    (pt.positions, pt.velocities, pt.accelerations), (3, 3, 3),
+                    msg.joint_names, time_from_ns(ns), allow_repeat=True, new_time_base=new))
         except RejectedInput as exc:
             self._rejected(topics.REFERENCE, exc)
             return
@@ -219,6 +235,32 @@ class ControllerNode(Node):
                 time_from_ns(ns), (p0, v0, a0), (p1, v1, a1), (p2, v2, a2)
             ))
             self._try_compute(ns, start)
+
+    def _admit(self, base: TimeBase, ns: int, now: float, check: Any) -> tuple[float, ...]:
+        """``check(new_time_base)`` through the stream's :class:`TimeBase`; the first input of
+        a new time base behind the last computed sample starts the controller over."""
+        values, new = base.admit(time_from_ns(ns), now, check)
+        if new and ns < self._last_ns:
+            self._follow_new_time_base(ns)
+        return values
+
+    def _follow_new_time_base(self, ns: int) -> None:
+        """A restarted driver: forget the old time base, clear a stale-estimate fault."""
+        self.time_base_restarts += 1
+        previous = time_from_ns(self._last_ns)
+        for buffer in (self._states, self._alphas, self._references):
+            buffer.clear()
+        self._last_ns = -1
+        latched = self.supervisor.latch.reason
+        if latched in (None, 'stale_estimate'):
+            # The silence was the restart itself; the stale checks re-arm with the next sample.
+            _, outcome = self.supervisor.reset(time.monotonic())
+        else:
+            outcome = f'fault {latched} stays latched until ~/reset'
+        self.get_logger().warning(
+            f'input stamped t = {time_from_ns(ns):.3f} s after t = {previous:.3f} s and a '
+            f'silence: a restarted driver; starting over on its time base ({outcome})'
+        )
 
     def _rejected(self, topic: str, exc: RejectedInput) -> None:
         """Count and warn; a non-finite or absurd estimate also latches the fault."""
@@ -292,12 +334,14 @@ class ControllerNode(Node):
         self._last_publish_wall = time.monotonic()
 
     def _fault_warning(self) -> None:
-        self.get_logger().warning(
-            f'fault latched ({self.supervisor.latch.reason}): commanding zero wheel torque '
-            'until ~/reset',
-            throttle_duration_sec=5.0,
-            throttle_time_source_type=self._steady,
-        )
+        latch = self.supervisor.latch
+        text = f'fault latched ({latch.reason}): commanding zero wheel torque until ~/reset'
+        if latch.count != self._warned_trips:  # each trip once, then throttled reminders
+            self._warned_trips = latch.count
+            self.get_logger().warning(f'{text} (trip {latch.count})')
+            return
+        self.get_logger().warning(text, throttle_duration_sec=5.0,
+                                  throttle_time_source_type=self._steady)
 
     def _on_watchdog(self) -> None:
         """Wall time only: latch on a stale estimate; keep zero on the wire while latched."""
@@ -335,6 +379,7 @@ class ControllerNode(Node):
             'fault_trips': latch.count,
             'zero_torque_samples': self.zero_commands,
             'saturated_samples': self.saturated,
+            'time_base_restarts': self.time_base_restarts,
             'torque_limit_Nm': self.torque_limit,
             'last_sample_age_s': f'{self.supervisor.stale_for(time.monotonic()):.3f}',
         }

@@ -584,9 +584,10 @@ _ROWS: list[Tunable] = [
     Tunable("exit_at_end", BOOL, "", "Exit (status 0) at the end of the run or on a fall; "
             "false: keep spinning.", default=True),
     Tunable("wait_for_graph", BOOL, "", "Wait before sample 0 until the rest of the graph is "
-            "connected (false: start at once).", default=True),
-    Tunable("wait_for_monitor", BOOL, "", "Lockstep: also wait for a recorder (a "
-            "ground_truth/state subscriber and its recorder_ready) before stepping.",
+            "connected and, in real time, until the loop answered sample 0 (false: start at "
+            "once).", default=True),
+    Tunable("wait_for_monitor", BOOL, "", "Also wait for a recorder (a ground_truth/state "
+            "subscriber and its recorder_ready) before stepping (both modes).",
             default=False),
     Tunable("command_timeout", FLOAT, _S, "Lockstep: republish the current sample when no "
             "command came for this long (wall clock).", closed(0.01, 3600.0), default=1.0),
