@@ -181,12 +181,13 @@ def mcap_decoded(mcap_file: Path) -> dict[str, list[Any]]:
 
 
 def summary_written(stderr: str) -> dict[str, int]:
-    """topic -> written, parsed from the recorder's exit summary."""
+    """topic -> written, parsed from the recorder's exit summary (topic type received
+    written lost)."""
     out = {}
     for line in stderr.splitlines():
         parts = line.split()
-        if len(parts) >= 4 and parts[0].startswith('/') and parts[-1].isdigit():
-            out[parts[0]] = int(parts[-1])
+        if len(parts) >= 4 and parts[0].startswith('/') and parts[3].isdigit():
+            out[parts[0]] = int(parts[3])
     return out
 
 

@@ -5,7 +5,9 @@ QoS of the graph (see the package README / report):
 * data path (measurements, estimates, reference, commands, ground truth, sliding
   variables): reliable, volatile, keep-last depth 1000 -- in lockstep nothing may be dropped,
   and a depth of 1000 (5 s at 200 Hz) rides out a slow recorder without blocking the publisher;
-* ``/clock``: reliable, keep-last depth 10.
+* ``/clock``: reliable, keep-last depth 10;
+* subscribers on another machine than the robot (recorder, echo, live view on a laptop):
+  best effort, :data:`~twsbr_common.qos.MONITOR_QOS` (see :mod:`twsbr_common.qos`).
 
 Simulated time without ``/clock`` callbacks: every sample of the graph carries its time in the
 header stamp, and the nodes only ever need the time of the sample they process. With

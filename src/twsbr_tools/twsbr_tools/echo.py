@@ -8,8 +8,10 @@
     twsbr-echo reference --type trajectory_msgs/msg/JointTrajectory --timeout 5
 
 The message type comes from the graph (the topic's publishers) unless ``--type`` is given;
-until the topic is published, echo waits. The subscription is keep-last 1000 and reliable,
-or best effort / transient local when the publishers are (as ``ros2 topic echo`` adapts).
+until the topic is published, echo waits. The subscription is keep-last and reliable,
+or best effort / transient local when the publishers are (as ``ros2 topic echo`` adapts);
+``--best-effort`` always subscribes best effort (on another machine than the robot: see
+:func:`twsbr_tools.msgtypes.subscription_qos`).
 
 ``--csv FIELDS`` prints one line per message with the selected fields, comma-separated:
 field names joined by ``.``, each optionally indexed with ``[i]`` (``[-1]`` = last), e.g.
@@ -72,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--csv', metavar='FIELDS', help='print these fields comma-separated')
     parser.add_argument('--csv-header', action='store_true',
                         help='with --csv: first print a header line of field paths')
+    parser.add_argument('--best-effort', action='store_true',
+                        help='subscribe best effort (from another machine than the robot: '
+                        'never makes the robot repair what this echo missed)')
     parser.add_argument('--timeout', type=float, default=0.0, metavar='S',
                         help='exit with status 1 if no message came within S seconds '
                         '(default: wait forever)')
@@ -89,8 +94,10 @@ class Echo(Node):
         selection: list[tuple[str, tuple[fields.Step, ...]]] | None,
         once: bool,
         csv_header: bool,
+        best_effort: bool = False,
     ) -> None:
         super().__init__('twsbr_echo', context=context, start_parameter_services=False)
+        self.best_effort = best_effort
         self.topic = self.resolve_topic_name(topic)
         self.selection = selection
         self.once = once
@@ -133,7 +140,7 @@ class Echo(Node):
                           file=sys.stderr, flush=True)
                 return
             self._cls = msgtypes.import_message_class(types[0])
-        qos = msgtypes.subscription_qos([i.qos_profile for i in infos])
+        qos = msgtypes.subscription_qos([i.qos_profile for i in infos], self.best_effort)
         self._sub = self.create_subscription(self._cls, self.topic, self._on_message, qos)
 
     def _on_message(self, msg: Any) -> None:
@@ -181,7 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         rclpy.init(args=[PROG, *argv], context=context,
                    signal_handler_options=SignalHandlerOptions.NO)
-        node = Echo(context, args.topic, type_name, selection, args.once, args.csv_header)
+        node = Echo(context, args.topic, type_name, selection, args.once, args.csv_header,
+                    args.best_effort)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         start = time.monotonic()

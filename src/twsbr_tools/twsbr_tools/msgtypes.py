@@ -32,6 +32,8 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+from twsbr_common.qos import MONITOR_QOS
+
 #: Depth of the subscriptions of the recorder and of echo: 20 s of a 1 kHz topic. The DDS
 #: reader acknowledges a sample when it enters this history, not when Python takes it, so a
 #: deep history lets a recorder starved of CPU fall behind a lockstep graph (which runs as
@@ -242,15 +244,22 @@ def to_rosbags_qos(profile: QoSProfile) -> Any:
     )
 
 
-def subscription_qos(publisher_profiles: Sequence[QoSProfile]) -> QoSProfile:
+def subscription_qos(
+    publisher_profiles: Sequence[QoSProfile], best_effort: bool = False
+) -> QoSProfile:
     """Keep-last :data:`SUBSCRIPTION_DEPTH` QoS compatible with the given publishers.
 
-    Reliable unless a publisher is best effort (a reliable reader does not match a
-    best-effort writer); transient local when every publisher is (to get latched
+    Reliable unless ``best_effort`` or a publisher is best effort (a reliable reader does not
+    match a best-effort writer); transient local when every publisher is (to get latched
     messages), else volatile. No publishers known: reliable, volatile, which matches
     the twsbr graph (:data:`twsbr_common.runtime.DATA_QOS`, ``CLOCK_QOS``).
+
+    ``best_effort`` is for tools on another machine than the robot (``--best-effort``,
+    :data:`twsbr_common.qos.MONITOR_QOS`): a best-effort reader is never sent a repair, so
+    however slow, stopped or cut off it is, the robot's writers never do any work for it
+    beyond the one send per sample (README, "Deploying on a robot").
     """
-    reliability = ReliabilityPolicy.RELIABLE
+    reliability = MONITOR_QOS.reliability if best_effort else ReliabilityPolicy.RELIABLE
     durability = DurabilityPolicy.VOLATILE
     if publisher_profiles:
         if any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in publisher_profiles):

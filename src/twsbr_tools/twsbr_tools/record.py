@@ -13,6 +13,15 @@ read it. Subscriptions are raw (``raw=True``): the CDR bytes that arrive are wri
 are, never deserialized. A topic enters the bag with its first message (so an absent optional
 topic such as ``/diagnostics`` leaves no empty entry).
 
+Messages lost on the way (a slow or broken link, a best-effort subscription, a publisher's
+history overrun) are counted per topic from the DDS publication sequence numbers, which
+number each writer's samples 1, 2, 3, ...: a jump is a message that never arrived
+(:func:`count_sequence_gap`). A gap is warned about when it is seen (at most once a second
+per topic) and the exit summary gives ``lost`` per topic (``-`` where it cannot be known: a
+topic with several publishers, whose numbers interleave). ``--best-effort`` subscribes best
+effort, for a recorder on another machine than the robot: it is then never sent a repair, so
+it cannot make the robot's writers do any work for it (README, "Deploying on a robot").
+
 SIGINT and SIGTERM stop the recording: messages already received are still written (for at
 most :data:`DRAIN_S`), then the bag is closed cleanly (chunk index, summary and
 ``metadata.yaml`` written); rclpy's own signal handlers are disabled so nothing shuts the
@@ -34,6 +43,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import math
 import signal
 import sys
 import threading
@@ -103,6 +113,34 @@ class TopicStats:
     connection: Any = None
     type_hash: str = ''
     hash_source: str = ''
+    #: Messages that never arrived (gaps in the publication sequence numbers).
+    lost: int = 0
+    #: False once the numbers went backwards (several publishers, or one restarted): from
+    #: then on ``lost`` is not known.
+    lost_known: bool = True
+    last_sequence: int | None = None
+    gap_warned_at: float = -math.inf
+    gap_unwarned: int = 0
+
+
+def count_sequence_gap(stats: TopicStats, sequence: int | None) -> int:
+    """Account for publication sequence number ``sequence`` of one message of a topic.
+
+    Returns the number of messages missing right before it (0 for the first message, for a
+    number the rmw does not give (None / 0) and once :attr:`TopicStats.lost_known` is false).
+    Minimal on purpose: per-topic received vs expected, which a link-loss report needs.
+    """
+    if not sequence or not stats.lost_known:
+        return 0
+    last, stats.last_sequence = stats.last_sequence, sequence
+    if last is None:
+        return 0
+    if sequence <= last:
+        stats.lost_known = False
+        return 0
+    gap = sequence - last - 1
+    stats.lost += gap
+    return gap
 
 
 def default_bag_name(now: datetime.datetime | None = None) -> str:
@@ -136,8 +174,10 @@ class Recorder(Node):
         scan_period: float = 1.0,
         use_sim_time: bool = False,
         ready_topic: str | None = None,
+        best_effort: bool = False,
     ) -> None:
         super().__init__('twsbr_record', context=context, start_parameter_services=False)
+        self._best_effort = best_effort
         if use_sim_time:
             self.set_parameters([Parameter('use_sim_time', value=True)])
         self._writer = writer
@@ -206,18 +246,22 @@ class Recorder(Node):
         type_name = msgtypes.type_name_of(cls)
         self.stats[topic] = TopicStats(type_name)
         sub = self.create_subscription(
-            cls, topic, self._callback(topic), msgtypes.subscription_qos(publisher_qos), raw=True
+            cls, topic, self._callback(topic),
+            msgtypes.subscription_qos(publisher_qos, self._best_effort), raw=True
         )
         self._subscriptions.append(sub)
         self.get_logger().debug(f'subscribed to {topic} [{type_name}]')
 
-    def _callback(self, topic: str) -> Callable[[bytes], None]:
+    def _callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
         stats = self.stats[topic]
         writer = self._writer
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
             stamp = self._now_ns()
             stats.received += 1
+            gap = count_sequence_gap(stats, info.get('publication_sequence_number'))
+            if gap:
+                self._report_gap(topic, stats, gap)
             try:
                 if stats.connection is None:
                     stats.connection = self._add_connection(topic, stats)
@@ -232,6 +276,17 @@ class Recorder(Node):
                 self._mark_seen(topic)
 
         return on_message
+
+    def _report_gap(self, topic: str, stats: TopicStats, gap: int) -> None:
+        stats.gap_unwarned += gap
+        now = time.monotonic()
+        if now - stats.gap_warned_at >= 1.0:
+            self.get_logger().warning(
+                f'{topic}: {stats.gap_unwarned} messages lost (never arrived); '
+                f'{stats.lost} so far'
+            )
+            stats.gap_warned_at = now
+            stats.gap_unwarned = 0
 
     def _mark_seen(self, topic: str) -> None:
         self._ready_missing.discard(topic)
@@ -305,6 +360,10 @@ def build_parser() -> argparse.ArgumentParser:
                         'a message arrived on each of the sample topics ('
                         + ', '.join(READY_TOPICS) + '): the simulator\'s lockstep start-up '
                         'handshake (topic recorder_ready, parameter wait_for_monitor)')
+    parser.add_argument('--best-effort', action='store_true',
+                        help='subscribe best effort: for a recorder on another machine than '
+                        'the robot, which then never makes the robot repair what it missed '
+                        '(what it misses is counted as lost)')
     return parser
 
 
@@ -322,7 +381,7 @@ class _Stop:
 
 
 def format_summary(path: Path, storage: str, stats: dict[str, TopicStats], seconds: float) -> str:
-    """The exit summary: per topic, messages received and written."""
+    """The exit summary: per topic, messages received, written and lost on the way."""
     total_rx = sum(s.received for s in stats.values())
     total_wr = sum(s.written for s in stats.values())
     lines = [
@@ -332,13 +391,15 @@ def format_summary(path: Path, storage: str, stats: dict[str, TopicStats], secon
     if stats:
         width = max(len('topic'), *(len(t) for t in stats))
         twidth = max(len('type'), *(len(s.type_name) for s in stats.values()))
-        lines.append(f'  {"topic":<{width}}  {"type":<{twidth}}  {"received":>9}  {"written":>9}')
+        lines.append(f'  {"topic":<{width}}  {"type":<{twidth}}  {"received":>9}  {"written":>9}'
+                     f'  {"lost":>7}')
         for topic in sorted(stats):
             s = stats[topic]
             note = f'  ERROR {s.error}' if s.error else ''
+            lost = str(s.lost) if s.lost_known else '-'
             lines.append(
                 f'  {topic:<{width}}  {s.type_name:<{twidth}}  {s.received:>9}  {s.written:>9}'
-                + note
+                f'  {lost:>7}' + note
             )
     return '\n'.join(lines)
 
@@ -395,7 +456,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         node = Recorder(
             context, writer, requested, known,
             scan_period=args.scan_period, use_sim_time=args.use_sim_time,
-            ready_topic=args.ready_topic,
+            ready_topic=args.ready_topic, best_effort=args.best_effort,
         )
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
