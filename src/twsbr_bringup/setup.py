@@ -37,13 +37,15 @@ setup(
     zip_safe=True,
     maintainer='twsbr maintainers',
     maintainer_email='twsbr@example.com',
-    description='Launcher (twsbr-launch) and reset CLI (twsbr-reset) of the twsbr graph',
+    description='Launcher (twsbr-launch), reset CLI (twsbr-reset) and Discovery Server '
+                '(twsbr-discovery-server) of the twsbr graph',
     license='Apache-2.0',
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
             'twsbr-launch = twsbr_bringup.launch:main',
             'twsbr-reset = twsbr_bringup.reset:main',
+            'twsbr-discovery-server = twsbr_bringup.discovery_server:main',
         ],
     },
 )
