@@ -315,6 +315,8 @@ class Recorder(Node):
                 f'{topic}: publishers advertise {stats.type_hash} for {stats.type_name}, '
                 f'the local definition hashes to {local}',
             )
+        if len(infos) > 1:  # their sequence numbers interleave: no loss count
+            stats.lost_known = False
         qos = [msgtypes.to_rosbags_qos(i.qos_profile) for i in infos]
         return self._writer.add_connection(
             topic,
