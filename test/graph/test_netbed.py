@@ -1,0 +1,60 @@
+"""The network bed's helpers: /proc/net parsing and the address rule of the socket audit."""
+
+from __future__ import annotations
+
+import os
+
+from twsbr_testing import netbed
+from twsbr_testing.network_run import cdr_stamp_ns, parse_record_summary
+
+UDP = """\
+  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode
+  1: 0100007F:1C8C 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 111 2
+  2: 0100D90A:1CE8 0200D90A:1CE9 01 00000000:00000000 00:00000000 00000000     0        0 222 2
+  3: 0F02000A:0035 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 333 2
+"""
+UDP6 = (
+    '  sl  local_address                         remote_address                        st\n'
+    '  0: 00000000000000000000000001000000:1C8C 00000000000000000000000000000000:0000 07 '
+    '00000000:00000000 00:00000000 00000000     0        0 444 2\n'
+)
+
+
+def test_proc_net_tables_parse_to_addresses_and_ports() -> None:
+    table = netbed.parse_proc_net(UDP, 'udp')
+    assert table[111].local == ('127.0.0.1', 7308)
+    assert table[222].local == ('10.217.0.1', 7400) and table[222].remote == ('10.217.0.2', 7401)
+    assert table[333].local == ('10.0.2.15', 53)
+    assert netbed.parse_proc_net(UDP6, 'udp6')[444].local == ('::1', 7308)
+
+
+def test_only_loopback_the_veth_subnet_and_multicast_are_allowed() -> None:
+    for ok in ('0.0.0.0', '127.0.0.1', '10.217.0.2', '239.255.0.1', '::', '::1'):
+        assert netbed.allowed_address(ok), ok
+    for bad in ('10.0.2.15', '192.168.1.4', '10.217.1.1', 'fe80::1', '2001:db8::1'):
+        assert not netbed.allowed_address(bad), bad
+
+
+def test_audit_of_this_process_sees_its_own_sockets() -> None:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        seen, bad = netbed.audit_sockets([os.getpid()])
+    assert seen >= 1 and bad == []
+
+
+def test_recorder_summary_rows_parse() -> None:
+    text = """twsbr-record: bag b (mcap): 5 of 5 received messages written, 2 topics, 1.0 s
+  topic                type                                received    written     lost
+  /diagnostics         diagnostic_msgs/msg/DiagnosticArray        2          2        -
+  /measured_positions  sensor_msgs/msg/JointState                 3          3      400
+"""
+    rows = parse_record_summary(text)
+    assert set(rows) == {'/diagnostics', '/measured_positions'}
+    assert rows['/measured_positions'].lost == 400 and rows['/diagnostics'].lost is None
+
+
+def test_cdr_header_stamp() -> None:
+    data = bytes([0, 1, 0, 0]) + (7).to_bytes(4, 'little') + (5).to_bytes(4, 'little') + b'x'
+    assert cdr_stamp_ns(data) == 7_000_000_005
