@@ -3,25 +3,33 @@
 One run of :func:`twsbr_testing.network_run.run_bed` per discovery mode (SUBNET multicast
 discovery confined to the veth; the Fast DDS Discovery Server with multicast switched off on
 the veth), with the laptop's tools as the README's "Deploying on a robot" prescribes them
-(``--best-effort``). About 75 s per mode. Each asserts that
+(``--best-effort``): about 90 s per mode. It asserts, for each run, that
 
 * the robot balances throughout and its controller never faults;
 * the laptop receives every topic, and the recorder's count is exact: what it received plus
   what it reports lost is what the robot published over its recording;
-* remote subscribers that are slow, stop spinning or are stopped (SIGSTOP) leave the loop's
-  measurement -> command p99 within 10 % of the same subscribers reading normally (median
-  over the run's window pairs, see ``BedRun.misbehaving_ratio``) and cost no deadline;
+* no remote reader, misbehaving or not, costs deadlines against the robot with only the
+  tools on the laptop;
 * the veth down for 2 s is survived (balance, no fault, no extra deadline misses), reported
   (each topic's lost count covers what was published meanwhile, none of which is in the
   bag), and recovered from (the bag, readable, goes on after the link is back);
 * every process lives in the bed's namespaces, each of which has only ``lo`` and its veth
-  end, and no socket of any process uses an address outside loopback and the veth's subnet.
+  end, and no socket of any process uses an address outside loopback and the veth's subnet;
+  SUBNET discovery joined its multicast group on the veth, the Discovery Server mode did not;
+
+and over both runs, that remote subscribers that are slow, stop spinning or are stopped
+(SIGSTOP) leave the loop's measurement -> command p99 within 10 % of the same subscribers
+reading normally: the median of the 14 same-run window-pair ratios
+(``BedRun.misbehaving_ratios``; the machine's other load moves single windows by about as
+much, so one run's 7 pairs alone would make a flaky 10 % test), each run's own median
+below 1.2.
 
 Real time: run it alone (``flock /tmp/twsbr-rt.lock``); ``pytest -s`` prints the numbers.
 """
 
 from __future__ import annotations
 
+import statistics
 from pathlib import Path
 
 import pytest
@@ -30,6 +38,7 @@ from twsbr_testing import netbed
 from twsbr_testing.network_run import (
     DISCOVERY_MODES,
     RATE_TOPICS,
+    BedRun,
     Plan,
     one_line,
     run_bed,
@@ -37,10 +46,15 @@ from twsbr_testing.network_run import (
 )
 
 UNAVAILABLE = netbed.unavailable_reason()
-#: The claim: misbehaving remote subscribers move the loop's p99 by less than this.
+#: The claim: misbehaving remote subscribers move the loop's p99 by less than this (median of
+#: the p99 ratios of both runs' window pairs: 14 same-run comparisons).
 MAX_P99_RATIO = 1.10
-#: Deadline misses the misbehaving subscribers (or the link loss) may add, as a fraction of
-#: the window's samples (the graph misses a few on its own on this shared machine).
+#: Each discovery mode's own median must stay below this (a gross effect of one mode shows
+#: even in its 7 pairs).
+MAX_MODE_P99_RATIO = 1.20
+#: Deadline misses remote readers (or the link loss) may add to those of the robot with the
+#: tools alone, as a fraction of the window's samples (the graph misses a few on its own on
+#: this shared machine).
 MAX_EXTRA_MISSED = 0.005
 #: |psi| bound of the scenario's move and slope with the link lost [rad] (0.114 measured).
 MAX_PSI_RAD = 0.2
@@ -48,14 +62,30 @@ MAX_PSI_RAD = 0.2
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.timeout(600)
 @pytest.mark.skipif(UNAVAILABLE is not None, reason=f'no network namespaces: {UNAVAILABLE}')
-@pytest.mark.parametrize('discovery', DISCOVERY_MODES)
-def test_remote_tools_over_a_network(
-    discovery: str, ros_env: dict[str, str], tmp_path: Path
-) -> None:
-    run = run_bed(Plan(discovery=discovery, tool_args=('--best-effort',)), ros_env, tmp_path)
+def test_remote_tools_over_a_network(ros_env: dict[str, str], tmp_path: Path) -> None:
+    runs = {
+        d: run_bed(Plan(discovery=d, tool_args=('--best-effort',)), ros_env, tmp_path / d)
+        for d in DISCOVERY_MODES
+    }
+    ratios = sorted(r for run in runs.values() for r in run.misbehaving_ratios())
+    pooled = statistics.median(ratios)
+    for run in runs.values():
+        print(one_line(summary(run)))
+    print(f'misbehaving / healthy p99, median of both runs\' {len(ratios)} pairs: {pooled:.3f}')
+    for discovery, run in runs.items():
+        check_run(discovery, run)
+    # Misbehaving remote subscribers do not reach the loop: same p99 as when they read
+    # normally (check_run: and no more deadline misses than with only the tools).
+    assert pooled < MAX_P99_RATIO, ratios
+    for discovery, run in runs.items():
+        assert run.misbehaving_ratio() < MAX_MODE_P99_RATIO, (discovery, run.misbehaving_ratios())
+
+
+def check_run(discovery: str, run: BedRun) -> None:
+    """Everything of one discovery mode's run but the pooled p99 ratio."""
     s = summary(run)
-    print(one_line(s))
     logs = {name: text[-2000:] for name, text in run.logs.items()}
 
     # Every process ran to the end and stopped cleanly.
@@ -79,13 +109,15 @@ def test_remote_tools_over_a_network(
     assert count.received > 0.5 * published, (count, published)
     assert run.echo_lines > 0.5 * published
 
-    # Misbehaving remote subscribers do not reach the loop.
+    # No remote reader, misbehaving or not, and no link loss costs deadlines against the
+    # robot with only the tools on the laptop (reliable remote readers fail this: the robot
+    # repairs them, see the README's table).
     lat = s['latency']
-    assert s['misbehaving_ratio'] < MAX_P99_RATIO, s['misbehaving_ratios']
-    healthy_rate = lat['healthy']['missed'] / lat['healthy']['samples']
-    for label in ('misbehaving', 'link'):
+    base = (lat['alone']['missed'] + lat['tools']['missed']) / (
+        lat['alone']['samples'] + lat['tools']['samples'])
+    for label in ('healthy', 'misbehaving', 'link'):
         rate = lat[label]['missed'] / lat[label]['samples']
-        assert rate <= healthy_rate + MAX_EXTRA_MISSED, (label, lat)
+        assert rate <= base + MAX_EXTRA_MISSED, (label, lat)
 
     # A 2 s link loss: reported per topic, nothing of it in the bag, recording resumed.
     down = run.published_while_down()
@@ -105,3 +137,8 @@ def test_remote_tools_over_a_network(
         assert len(interfaces) == 2 and interfaces.get('lo') == ['127.0.0.1'], interfaces
         assert [a for i, a in interfaces.items() if i != 'lo'] == [[veth]], interfaces
     assert run.sockets_seen > 0 and run.socket_violations == []
+    # SUBNET discovery multicasts on the veth (no route needed); the Discovery Server mode
+    # ran with multicast off there.
+    joined = {h: g[i] for h, g in run.multicast_groups.items() for i in g if i != 'lo'}
+    spdp = netbed.SPDP_GROUP
+    assert all((spdp in g) == (discovery == 'subnet') for g in joined.values()), joined

@@ -37,8 +37,9 @@ from typing import Any
 SUBNET = ipaddress.IPv4Network('10.217.0.0/24')
 ROBOT_ADDRESS = '10.217.0.1'
 LAPTOP_ADDRESS = '10.217.0.2'
-#: Multicast group range: SPDP discovery sends to 239.255.0.1 (SUBNET mode).
+#: Multicast group range; DDS participant discovery (SPDP) uses 239.255.0.1 (SUBNET mode).
 MULTICAST = ipaddress.IPv4Network('224.0.0.0/4')
+SPDP_GROUP = '239.255.0.1'
 IP_TIMEOUT_S = 10.0
 
 
@@ -173,6 +174,12 @@ class TwoHostBed:
         """Interface name -> its addresses, inside ``host``'s namespace."""
         data = json.loads(_ip('-n', host.netns, '-j', 'addr', 'show').stdout)
         return {i['ifname']: [a['local'] for a in i.get('addr_info', [])] for i in data}
+
+    def multicast_groups(self, host: Host) -> dict[str, list[str]]:
+        """Interface name -> IPv4 multicast groups joined on it, inside ``host``'s namespace."""
+        data = json.loads(_ip('-n', host.netns, '-j', 'maddr', 'show').stdout)
+        return {i['ifname']: [m['address'] for m in i.get('maddr', []) if m.get('family') == 'inet']
+                for i in data}
 
     def netns_inode(self, host: Host) -> int:
         return os.stat(Path('/run/netns') / host.netns).st_ino

@@ -28,11 +28,11 @@ publication of ``control_effort`` - publication of ``measured_positions`` (same 
 source timestamps, so the probe's own scheduling does not enter).
 
 Load: the robot's processes run ``SCHED_RR`` (:attr:`Plan.robot_priority`), as a robot's
-control loop would; the laptop's run with the default scheduler, pinned to one CPU
-(:func:`laptop_cpu_prefix`). A real laptop has CPUs of its own, here it shares the robot's
-two, and neither its CPU time nor the other engineers' load of this shared machine must pass
-for an effect of the network on the robot; what the robot's processes do for remote readers
-(sends, repairs, discovery) still competes within the robot.
+control loop would, on the first CPU; the laptop's with the default scheduler on the last
+(:func:`cpu_prefixes`). Two hosts have a CPU each; here they share a machine with other jobs,
+and neither the laptop's CPU time nor that other load must pass for an effect of the network
+on the robot. What the robot's processes do for remote readers (sends, repairs, discovery)
+still competes within the robot, which is what the bed measures.
 """
 
 from __future__ import annotations
@@ -84,13 +84,15 @@ class Plan:
     discovery: str = 'subnet'
     settle_s: float = 3.0
     alone_s: float = 3.0
-    laptop_start_s: float = 8.0
-    pairs: int = 5
+    laptop_start_s: float = 7.0
+    #: Healthy / misbehaving window pairs: the claim is on the median of their p99 ratios,
+    #: and with 7 one window hit by a burst of the machine's other load cannot move it.
+    pairs: int = 7
     window_s: float = 2.5
     slow_delay_s: float = 0.02
-    tools_s: float = 3.0
+    tools_s: float = 2.5
     link_down_s: float = 2.0
-    after_link_s: float = 6.0
+    after_link_s: float = 4.0
     #: QoS of the misbehaving subscribers: 'tools' (what twsbr-record / twsbr-echo choose
     #: with ``tool_args``) or 'reliable' / 'best_effort' (keep-last 1000).
     remote_qos: str = 'tools'
@@ -143,6 +145,8 @@ class BedRun:
     socket_violations: list[str]
     outside_netns: list[str]
     interfaces: dict[str, dict[str, list[str]]]
+    #: host -> interface -> IPv4 multicast groups joined on it (at the end of the run)
+    multicast_groups: dict[str, dict[str, list[str]]]
     link_down_ns: tuple[int, int]
     returncodes: dict[str, int | None]
     logs: dict[str, str]
@@ -389,10 +393,13 @@ def can_use_priority(priority: int) -> bool:
                           timeout=10).returncode == 0
 
 
-def laptop_cpu_prefix() -> list[str]:
-    """``taskset`` onto the last CPU of this process's set (nothing with a single CPU)."""
+def cpu_prefixes() -> tuple[list[str], list[str]]:
+    """``taskset`` prefixes (robot, laptop): the first and the last CPU of this process's
+    set, as two hosts would each have their own (nothing with a single CPU)."""
     cpus = sorted(os.sched_getaffinity(0))
-    return ['taskset', '-c', str(cpus[-1])] if len(cpus) > 1 else []
+    if len(cpus) < 2:
+        return [], []
+    return ['taskset', '-c', str(cpus[0])], ['taskset', '-c', str(cpus[-1])]
 
 
 def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
@@ -403,12 +410,12 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
     robot_env = ros_env(base_env, plan.discovery, workdir / 'robot_log', super_client=False)
     sim_env = ros_env(base_env, plan.discovery, workdir / 'robot_log', super_client=True)
     laptop_env = ros_env(base_env, plan.discovery, workdir / 'laptop_log', super_client=True)
-    nice = laptop_cpu_prefix()
+    robot_cpu, laptop_cpu = cpu_prefixes()
 
     priority = plan.robot_priority if can_use_priority(plan.robot_priority) else 0
 
     def rt(offset: int = 0) -> list[str]:
-        return ['chrt', '-r', str(priority + offset)] if priority else []
+        return [*robot_cpu, *(['chrt', '-r', str(priority + offset)] if priority else [])]
 
     with TwoHostBed(lifetime_s=plan.run_s + 240.0,
                     multicast=plan.discovery == 'subnet') as bed:
@@ -432,6 +439,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
         link_down = (0, 0)
         sockets_seen, violations, outside = 0, [], []
         interfaces = {}
+        groups = {}
         remote: dict[str, subprocess.Popen[Any]] = {}
 
         def tell(command: str, *roles: str) -> None:
@@ -455,21 +463,21 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
             time.sleep(max(0.0, plan.settle_s - (now() - int(first.split()[1])) * 1e-9))
             window('alone', plan.alone_s)
             # The laptop.
-            ps.start('record', laptop, [*nice, py, '-m', 'twsbr_tools.record', '-o', str(bag),
+            ps.start('record', laptop, [*laptop_cpu, py, '-m', 'twsbr_tools.record', '-o', str(bag),
                                         *plan.tool_args], laptop_env,
                      stdout=subprocess.DEVNULL)
             with echo_csv.open('w') as out:  # the child has its own copy of the descriptor
                 ps.start('echo', laptop,
-                         [*nice, py, '-m', 'twsbr_tools.echo', ECHO_TOPIC, '--csv',
+                         [*laptop_cpu, py, '-m', 'twsbr_tools.echo', ECHO_TOPIC, '--csv',
                           'header.stamp.sec,header.stamp.nanosec,position[0]', *plan.tool_args],
                          laptop_env, stdout=out)
             if importlib.util.find_spec(LIVE_VIEW_MODULE.split('.')[0]) is not None:
-                ps.start('live_view', laptop, [*nice, py, '-m', LIVE_VIEW_MODULE, '--host',
+                ps.start('live_view', laptop, [*laptop_cpu, py, '-m', LIVE_VIEW_MODULE, '--host',
                                                '127.0.0.1'], laptop_env)
             for role in REMOTE_ROLES:
                 remote[role] = ps.start(
                     f'sub_{role}', laptop,
-                    [*nice, py, '-m', 'twsbr_testing.remote_subscriber', '--reliability',
+                    [*laptop_cpu, py, '-m', 'twsbr_testing.remote_subscriber', '--reliability',
                      plan.remote_qos, *[a for a in plan.tool_args if a == '--best-effort']],
                     laptop_env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 )
@@ -508,6 +516,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
             inodes = {bed.netns_inode(h) for h in bed.hosts}
             outside = [n for n, p in live.items() if netns_inode_of(p.pid) not in inodes]
             interfaces = {h.role: bed.interfaces(h) for h in bed.hosts}
+            groups = {h.role: bed.multicast_groups(h) for h in bed.hosts}
         finally:
             for p in remote.values():
                 with contextlib.suppress(OSError, ValueError):
@@ -544,6 +553,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
         socket_violations=violations,
         outside_netns=outside,
         interfaces=interfaces,
+        multicast_groups=groups,
         link_down_ns=link_down,
         returncodes=codes,
         logs=texts,
