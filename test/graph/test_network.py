@@ -19,17 +19,16 @@ the veth), with the laptop's tools as the README's "Deploying on a robot" prescr
 
 and over both runs, that remote subscribers that are slow, stop spinning or are stopped
 (SIGSTOP) leave the loop's measurement -> command p99 within 10 % of the same subscribers
-reading normally: the median of the 14 same-run window-pair ratios
-(``BedRun.misbehaving_ratios``; the machine's other load moves single windows by about as
-much, so one run's 7 pairs alone would make a flaky 10 % test), each run's own median
-below 1.2.
+reading normally: the trimmed mean of the 14 same-run window-pair ratios
+(``BedRun.misbehaving_ratios``, ``network_run.trimmed_mean``; the machine's other load
+moves a single window's p99 by about 10 %, so one run's 7 pairs alone would make a flaky
+test), and each run's own below 1.2.
 
 Real time: run it alone (``flock /tmp/twsbr-rt.lock``); ``pytest -s`` prints the numbers.
 """
 
 from __future__ import annotations
 
-import statistics
 from pathlib import Path
 
 import pytest
@@ -43,14 +42,15 @@ from twsbr_testing.network_run import (
     one_line,
     run_bed,
     summary,
+    trimmed_mean,
 )
 
 UNAVAILABLE = netbed.unavailable_reason()
-#: The claim: misbehaving remote subscribers move the loop's p99 by less than this (median of
-#: the p99 ratios of both runs' window pairs: 14 same-run comparisons).
+#: The claim: misbehaving remote subscribers move the loop's p99 by less than this (trimmed
+#: mean of the p99 ratios of both runs' window pairs: 14 same-run comparisons).
 MAX_P99_RATIO = 1.10
-#: Each discovery mode's own median must stay below this (a gross effect of one mode shows
-#: even in its 7 pairs).
+#: Each discovery mode's own trimmed mean must stay below this (a gross effect of one mode
+#: shows even in its 7 pairs).
 MAX_MODE_P99_RATIO = 1.20
 #: Deadline misses remote readers (or the link loss) may add to those of the robot with the
 #: tools alone, as a fraction of the window's samples (the graph misses a few on its own on
@@ -70,10 +70,10 @@ def test_remote_tools_over_a_network(ros_env: dict[str, str], tmp_path: Path) ->
         for d in DISCOVERY_MODES
     }
     ratios = sorted(r for run in runs.values() for r in run.misbehaving_ratios())
-    pooled = statistics.median(ratios)
+    pooled = trimmed_mean(ratios)
     for run in runs.values():
         print(one_line(summary(run)))
-    print(f'misbehaving / healthy p99, median of both runs\' {len(ratios)} pairs: {pooled:.3f}')
+    print(f'misbehaving / healthy p99, both runs\' {len(ratios)} pairs: {pooled:.3f}')
     for discovery, run in runs.items():
         check_run(discovery, run)
     # Misbehaving remote subscribers do not reach the loop: same p99 as when they read

@@ -52,6 +52,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -197,13 +198,8 @@ class BedRun:
         return ratios
 
     def misbehaving_ratio(self) -> float:
-        """Median of :meth:`misbehaving_ratios` (a burst of other load in one window of the
-        run moves one ratio, not the median)."""
-        ratios = sorted(self.misbehaving_ratios())
-        if not ratios:
-            return math.nan
-        mid = len(ratios) // 2
-        return ratios[mid] if len(ratios) % 2 else 0.5 * (ratios[mid - 1] + ratios[mid])
+        """:func:`trimmed_mean` of :meth:`misbehaving_ratios`."""
+        return trimmed_mean(self.misbehaving_ratios())
 
     def _window_latencies(self, w: Window) -> list[int]:
         return [e - m for _, m, e in self.samples if e is not None and w.start_ns <= m < w.end_ns]
@@ -242,6 +238,23 @@ class BedRun:
 
         with Reader(self.bag) as reader:
             return {c.topic: c.msgcount for c in reader.connections}
+
+
+#: Fraction of the pair ratios :func:`trimmed_mean` leaves out at each end.
+TRIM = 0.15
+
+
+def trimmed_mean(values: Sequence[float], trim: float = TRIM) -> float:
+    """Mean of ``values`` without the ``floor(trim * n)`` smallest and largest (nan if none).
+
+    For the window-pair p99 ratios: a burst of the machine's other load in one window moves
+    one ratio a lot, which the trimming drops, while the mean of the rest uses every other
+    pair (a median would throw more of them away and be about a third noisier).
+    """
+    ordered = sorted(values)
+    k = int(trim * len(ordered))
+    kept = ordered[k:len(ordered) - k]
+    return sum(kept) / len(kept) if kept else math.nan
 
 
 def cdr_stamp_ns(data: bytes) -> int:
@@ -612,7 +625,7 @@ def one_line(s: dict[str, Any]) -> str:
     return (
         f"{s['discovery']}: p99 [ms] alone {lat['alone']['p99_ms']}, tools "
         f"{lat['tools']['p99_ms']}, healthy {lat['healthy']['p99_ms']}, misbehaving "
-        f"{lat['misbehaving']['p99_ms']} (ratio median {s['misbehaving_ratio']}, "
+        f"{lat['misbehaving']['p99_ms']} (ratio {s['misbehaving_ratio']}, "
         f"{s['misbehaving_ratios']}), link {lat['link']['p99_ms']}; missed "
         + ', '.join(f"{k} {v['missed']}/{v['samples']}" for k, v in lat.items())
         + f"; recorder received {min(received, default=0)}-{max(received, default=0)}, lost "
@@ -653,7 +666,7 @@ def readme_block(results: list[dict[str, Any]], conditions: str) -> str:
         '',
         '| laptop subscribers | discovery | robot alone | + recorder, echo | '
         '+ 3 readers reading | + 3 readers slow, not spinning, SIGSTOPped | '
-        'p99 ratio (median of pairs) | veth down 2 s and back |',
+        'p99 ratio misbehaving / reading | veth down 2 s and back |',
         '|---|---|---|---|---|---|---|---|',
     ]
     for s in results:
@@ -663,6 +676,13 @@ def readme_block(results: list[dict[str, Any]], conditions: str) -> str:
             f"{_cell(lat['tools'])} | {_cell(lat['healthy'])} | {_cell(lat['misbehaving'])} | "
             f"{s['misbehaving_ratio']:.2f} | {_cell(lat['link'])} |"
         )
+    best = [r for s in results if '--best-effort' in s['tool_args']
+            for r in s['misbehaving_ratios']]
+    if best:
+        lines += ['', f'Ratio column: the {TRIM:.0%}-trimmed mean of the per-pair ratios '
+                  'p99(misbehaving window) / p99(the healthy windows either side); over the '
+                  f'best-effort runs\' {len(best)} pairs together: '
+                  f'**{trimmed_mean(best):.2f}**.']
     lines += [
         '',
         'What the laptop\'s `twsbr-record` got, over the 9 topics the robot publishes at '
