@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 from twsbr_testing import netbed
-from twsbr_testing.network_run import cdr_stamp_ns, parse_record_summary
+from twsbr_testing.network_run import cdr_stamp_ns, parse_record_summary, trimmed_mean
 
 UDP = """\
   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode
@@ -58,3 +58,9 @@ def test_recorder_summary_rows_parse() -> None:
 def test_cdr_header_stamp() -> None:
     data = bytes([0, 1, 0, 0]) + (7).to_bytes(4, 'little') + (5).to_bytes(4, 'little') + b'x'
     assert cdr_stamp_ns(data) == 7_000_000_005
+
+
+def test_trimmed_mean_drops_the_extremes_only() -> None:
+    assert trimmed_mean([1.0, 2.0, 3.0, 100.0, 0.0], trim=0.2) == 2.0
+    assert trimmed_mean([1.0, 1.2, 0.8, 1.1, 0.9, 5.0, 0.1]) == 1.0  # 15 % of 7: one each end
+    assert trimmed_mean([1.05]) == 1.05
