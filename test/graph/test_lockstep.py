@@ -12,6 +12,7 @@ import pytest
 
 from twsbr_core.loop import COLUMNS
 from twsbr_core.scenario import load_scenario
+from twsbr_offline.metrics import SCENARIO_1_BOUNDS
 from twsbr_offline.simulation import simulate
 
 DURATION_S = 25.0
@@ -33,8 +34,9 @@ def test_lockstep_graph_matches_offline(ros_env: dict[str, str], tmp_path: Path)
     assert proc.returncode == 0, proc.stderr[-4000:]
     metrics = json.loads((out / 'metrics.json').read_text())
     assert metrics['fell'] is False
-    assert metrics['x_max_abs_error_m'] < 0.05
-    assert metrics['alpha_settle_s'] is not None and metrics['alpha_settle_s'] <= 2.0
+    assert metrics['x_max_abs_error_m'] < SCENARIO_1_BOUNDS.x_error_m
+    assert metrics['alpha_settle_s'] is not None
+    assert metrics['alpha_settle_s'] <= SCENARIO_1_BOUNDS.alpha_settle_s
 
     graph = np.genfromtxt(out / 'timeseries.csv', delimiter=',', names=True)
     assert list(graph.dtype.names) == list(COLUMNS)
@@ -51,11 +53,11 @@ def test_lockstep_graph_matches_offline(ros_env: dict[str, str], tmp_path: Path)
 def test_lqr_baseline_runs_in_the_graph_like_offline(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
-    """``--law lqr`` gives controller and observer the baseline (LQR + linear observer)."""
+    """``--control-law lqr`` gives controller and observer the baseline (LQR + linear observer)."""
     out = tmp_path / 'lqr'
     cmd = [
         sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
-        '--mode', 'lockstep', '--duration', '3', '--law', 'lqr', '--timeout', '60',
+        '--mode', 'lockstep', '--duration', '3', '--control-law', 'lqr', '--timeout', '60',
         '--no-figures', '--out', str(out),
     ]
     proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=90)
