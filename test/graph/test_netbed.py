@@ -3,9 +3,22 @@
 from __future__ import annotations
 
 import os
+import secrets
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
 
 from twsbr_testing import netbed
-from twsbr_testing.network_run import cdr_stamp_ns, parse_record_summary, trimmed_mean
+from twsbr_testing.network_run import (
+    SUPPORT_DIR,
+    cdr_stamp_ns,
+    parse_record_summary,
+    trimmed_mean,
+)
 
 UDP = """\
   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode
@@ -64,3 +77,54 @@ def test_trimmed_mean_drops_the_extremes_only() -> None:
     assert trimmed_mean([1.0, 2.0, 3.0, 100.0, 0.0], trim=0.2) == 2.0
     assert trimmed_mean([1.0, 1.2, 0.8, 1.1, 0.9, 5.0, 0.1]) == 1.0  # 15 % of 7: one each end
     assert trimmed_mean([1.05]) == 1.05
+
+
+UNAVAILABLE = netbed.unavailable_reason()
+needs_netns = pytest.mark.skipif(UNAVAILABLE is not None,
+                                 reason=f'no network namespaces: {UNAVAILABLE}')
+#: Makes a bed, starts a process in its robot namespace, then is killed (no __exit__).
+KILLED_OWNER = """
+import os, signal, subprocess, time
+from twsbr_testing import netbed
+bed = netbed.TwoHostBed(lifetime_s=300.0).__enter__()
+p = bed.popen(bed.robot, ['sleep', '300'], stdout=subprocess.DEVNULL,
+              stderr=subprocess.DEVNULL)
+print(bed.robot.netns, bed.laptop.netns, p.pid, flush=True)
+time.sleep(0.2)
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def _namespaces() -> set[str]:
+    out = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True,
+                         check=True).stdout
+    return {line.split()[0] for line in out.splitlines() if line.strip()}
+
+
+@needs_netns
+def test_a_killed_owner_leaves_no_namespace_and_no_process() -> None:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        filter(None, (str(SUPPORT_DIR), os.environ.get('PYTHONPATH')))))
+    done = subprocess.run([sys.executable, '-c', KILLED_OWNER], capture_output=True, text=True,
+                          env=env, timeout=60)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    robot, laptop, pid = done.stdout.split()
+    assert netbed.wait_for(lambda: not {robot, laptop} & _namespaces(), timeout=10.0)
+    assert netbed.wait_for(lambda: not Path(f'/proc/{pid}').exists(), timeout=5.0)
+
+
+@needs_netns
+def test_expired_namespaces_are_removed_and_live_ones_kept() -> None:
+    tag = secrets.token_hex(3)
+    expired = f'twsbr-robot-{tag}-1'
+    live = f'twsbr-laptop-{tag}-{int(time.time()) + 120}'
+    for name in (expired, live):
+        subprocess.run(['ip', 'netns', 'add', name], check=True, capture_output=True)
+    try:
+        removed = netbed.remove_expired()
+        assert expired in removed and live not in removed
+        names = _namespaces()
+        assert expired not in names and live in names
+    finally:
+        for name in (expired, live):
+            subprocess.run(['ip', 'netns', 'del', name], capture_output=True)

@@ -7,7 +7,8 @@ the veth), with the laptop's tools as the README's "Deploying on a robot" prescr
 
 * the robot balances throughout and its controller never faults;
 * the laptop receives every topic, and the recorder's count is exact: what it received plus
-  what it reports lost is what the robot published over its recording;
+  what it reports lost is what the robot published over its recording; echo and the live
+  view (``twsbr-foxglove --best-effort``) receive their topics too;
 * no remote reader, misbehaving or not, costs deadlines against the robot with only the
   tools on the laptop;
 * the veth down for 2 s is survived (balance, no fault, no extra deadline misses), reported
@@ -33,6 +34,7 @@ from pathlib import Path
 
 import pytest
 
+from twsbr_common import topics
 from twsbr_testing import netbed
 from twsbr_testing.network_run import (
     DISCOVERY_MODES,
@@ -56,6 +58,9 @@ MAX_MODE_P99_RATIO = 1.20
 #: tools alone, as a fraction of the window's samples (the graph misses a few on its own on
 #: this shared machine).
 MAX_EXTRA_MISSED = 0.005
+#: What the live view subscribes to (twsbr_foxglove.bridge).
+LIVE_VIEW_TOPICS = (topics.GROUND_TRUTH_STATE, topics.GROUND_TRUTH_SLOPE, topics.ESTIMATED_STATE,
+                    topics.ESTIMATED_SLOPE, topics.REFERENCE, topics.CONTROL_EFFORT)
 #: |psi| bound of the scenario's move and slope with the link lost [rad] (0.114 measured).
 MAX_PSI_RAD = 0.2
 
@@ -108,6 +113,11 @@ def check_run(discovery: str, run: BedRun) -> None:
     assert count.received + count.lost == published, (count, published)
     assert count.received > 0.5 * published, (count, published)
     assert run.echo_lines > 0.5 * published
+    # The live view (twsbr-foxglove --best-effort) takes the loop's signals on the laptop too
+    # (its own /diagnostics counts, which the robot's probe received over the veth).
+    view = run.diagnostics.get('twsbr_foxglove', {})
+    for topic in LIVE_VIEW_TOPICS:
+        assert int(view.get(f'{topic}.accepted', 0)) > 0.5 * published, (topic, view, logs)
 
     # No remote reader, misbehaving or not, and no link loss costs deadlines against the
     # robot with only the tools on the laptop (reliable remote readers fail this: the robot

@@ -24,8 +24,11 @@ RViz and bags. On a robot without ground truth, remap ``ground_truth/state:=meas
 QoS: the graph's data QoS (reliable, volatile, keep-last 1000). Keep-last on both sides means
 a slow or stopped viewer never blocks a publisher: the writer overwrites its oldest sample
 instead of waiting for the viewer's acknowledgement, and the viewer's own queue drops its
-oldest. Foxglove clients that fall behind lose their oldest messages in the server's
-per-client queue; logging never waits for them.
+oldest. On another machine than the robot, ``--best-effort`` (``twsbr_common.qos.MONITOR_QOS``):
+a reliable viewer that falls behind is repaired by the robot's writers, in the robot's
+processes; a best-effort one never is (README, "Deploying on a robot"). Foxglove clients that
+fall behind lose their oldest messages in the server's per-client queue; logging never waits
+for them.
 
 Bad messages are rejected, counted and warned about (throttled), as in the other nodes; the
 counts go to ``/diagnostics``. Errors at start (port in use, bad host) are one line on stderr
@@ -52,7 +55,7 @@ from visualization_msgs.msg import MarkerArray
 from twsbr_common import topics
 from twsbr_common.health import NodeHealth
 from twsbr_common.params import declare_parameters
-from twsbr_common.qos import DATA_QOS
+from twsbr_common.qos import DATA_QOS, MONITOR_QOS
 from twsbr_common.runtime import run_node, stamp_ns
 from twsbr_core.params import RobotParameters
 from twsbr_core.safety import EFFORT_LIMIT, POSITION_LIMITS, SLOPE_LIMIT, RejectedInput, VectorCheck
@@ -83,7 +86,8 @@ PARAMETERS = ('diagnostics_period',)
 class FoxgloveBridge(Node):
     """Graph topics -> :class:`~.foxglove_out.FoxgloveOutput` and ``robot_markers``."""
 
-    def __init__(self, output: FoxgloveOutput, scene: LiveScene) -> None:
+    def __init__(self, output: FoxgloveOutput, scene: LiveScene, best_effort: bool = False
+                 ) -> None:
         super().__init__('twsbr_foxglove')
         declare_parameters(self, PARAMETERS)
         self.output = output
@@ -105,12 +109,13 @@ class FoxgloveBridge(Node):
         self._effort_check = self.health.input(
             topics.CONTROL_EFFORT, VectorCheck((), 4, (EFFORT_LIMIT,) * 4))
         sub = self.create_subscription
-        sub(JointState, topics.GROUND_TRUTH_STATE, self._on_state, DATA_QOS)
-        sub(JointState, topics.GROUND_TRUTH_SLOPE, self._on_slope, DATA_QOS)
-        sub(JointState, topics.ESTIMATED_STATE, self._on_estimate, DATA_QOS)
-        sub(JointState, topics.ESTIMATED_SLOPE, self._on_slope_estimate, DATA_QOS)
-        sub(JointTrajectory, topics.REFERENCE, self._on_reference, DATA_QOS)
-        sub(JointState, topics.CONTROL_EFFORT, self._on_effort, DATA_QOS)
+        qos = MONITOR_QOS if best_effort else DATA_QOS
+        sub(JointState, topics.GROUND_TRUTH_STATE, self._on_state, qos)
+        sub(JointState, topics.GROUND_TRUTH_SLOPE, self._on_slope, qos)
+        sub(JointState, topics.ESTIMATED_STATE, self._on_estimate, qos)
+        sub(JointState, topics.ESTIMATED_SLOPE, self._on_slope_estimate, qos)
+        sub(JointTrajectory, topics.REFERENCE, self._on_reference, qos)
+        sub(JointState, topics.CONTROL_EFFORT, self._on_effort, qos)
         self._markers = self.create_publisher(MarkerArray, channels.ROBOT_MARKERS, MARKER_QOS)
         self.markers_published = 0
 
@@ -201,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--scene-rate', type=float, default=DEFAULT_SCENE_RATE_HZ, metavar='HZ',
                         help='3D scene updates per second of sample time (default: '
                         '%(default)s; 0 = every sample)')
+    parser.add_argument('--best-effort', action='store_true',
+                        help='subscribe best effort (from another machine than the robot: '
+                        'never makes the robot repair what this viewer missed)')
     return parser
 
 
@@ -244,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def factory() -> FoxgloveBridge:
         node = FoxgloveBridge(output, LiveScene(Geometry.from_params(RobotParameters()),
-                                                period_ns))
+                                                period_ns), args.best_effort)
         nodes.append(node)
         # Printed once the node is up and SIGINT/SIGTERM are handled (tests wait for it).
         print(f'{PROG}: serving ws://{args.host}:{server.port} (Foxglove WebSocket); '

@@ -6,11 +6,15 @@ process started in it (:meth:`TwoHostBed.popen`, ``ip netns exec``) can reach no
 own loopback and the other end of the veth. Names carry a tag unique to the run, so parallel
 runs never share a namespace or an interface.
 
-Bounded in time: :meth:`TwoHostBed.__enter__` starts a detached reaper (its own session, so
-it outlives a killed test process) that, after ``lifetime_s``, kills whatever still runs in the
-two namespaces and deletes them; :meth:`TwoHostBed.__exit__` does the same at once (processes
-started here first, by pid) and stops the reaper. Needs root (``CAP_NET_ADMIN``):
-:func:`unavailable_reason` says why a bed cannot be made here.
+Bounded in time, and removed even when the test is killed: :meth:`TwoHostBed.__enter__`
+starts a detached reaper (its own session, so it outlives a killed test process) that, once
+the process that made the bed is gone (checked every second) or after ``lifetime_s``, kills
+whatever still runs in the two namespaces and deletes them; :meth:`TwoHostBed.__exit__` does
+the same at once (processes started here first, by pid) and stops the reaper. Should the
+reaper be killed too (a whole container or cgroup killed), the namespace names carry their
+expiry time and the next bed made on the machine removes expired ones first
+(:func:`remove_expired`). Needs root (``CAP_NET_ADMIN``): :func:`unavailable_reason` says why
+a bed cannot be made here.
 
 :func:`audit_sockets` lists every IP socket of a process (from ``/proc/<pid>/fd`` and
 ``/proc/<pid>/net/*``, which show the process's own network namespace) and says which ones
@@ -23,7 +27,9 @@ import contextlib
 import dataclasses
 import ipaddress
 import json
+import math
 import os
+import re
 import secrets
 import shutil
 import signal
@@ -41,6 +47,11 @@ LAPTOP_ADDRESS = '10.217.0.2'
 MULTICAST = ipaddress.IPv4Network('224.0.0.0/4')
 SPDP_GROUP = '239.255.0.1'
 IP_TIMEOUT_S = 10.0
+#: A bed's namespaces expire this long after its reaper's time limit (the reaper removes them
+#: first; :func:`remove_expired` is for beds whose reaper was killed too) [s].
+EXPIRY_MARGIN_S = 60.0
+#: ``twsbr-<role>-<tag>-<expiry, Unix time [s]>``.
+NETNS_NAME = re.compile(r'^twsbr-(?:robot|laptop)-[0-9a-f]+-(\d+)$')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +67,23 @@ class Host:
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
     return subprocess.run(['ip', *args], capture_output=True, text=True, check=check,
                           timeout=IP_TIMEOUT_S)
+
+
+def _cleanup_command(netns: str) -> str:
+    """Shell: kill every process in ``netns``, then delete it (no error if it is gone)."""
+    return (f'for p in $(ip netns pids {netns} 2>/dev/null); do kill -KILL $p; done; '
+            f'ip netns del {netns} 2>/dev/null')
+
+
+def remove_expired(now: float | None = None) -> list[str]:
+    """Delete the bed namespaces past their expiry (their reaper died); returns their names."""
+    now = time.time() if now is None else now
+    listed = _ip('netns', 'list', check=False).stdout.split('\n')
+    names = [line.split()[0] for line in listed if line.strip()]
+    expired = [n for n in names if (m := NETNS_NAME.match(n)) and int(m.group(1)) < now]
+    for name in expired:
+        subprocess.run(['sh', '-c', _cleanup_command(name)], capture_output=True, timeout=30.0)
+    return expired
 
 
 def unavailable_reason() -> str | None:
@@ -85,8 +113,9 @@ class TwoHostBed:
         self.tag = tag
         self.lifetime_s = lifetime_s
         self.multicast = multicast
-        self.robot = Host('robot', f'twsbr-robot-{tag}', f'twr{tag}', ROBOT_ADDRESS)
-        self.laptop = Host('laptop', f'twsbr-laptop-{tag}', f'twl{tag}', LAPTOP_ADDRESS)
+        expiry = math.ceil(time.time() + lifetime_s + EXPIRY_MARGIN_S)
+        self.robot = Host('robot', f'twsbr-robot-{tag}-{expiry}', f'twr{tag}', ROBOT_ADDRESS)
+        self.laptop = Host('laptop', f'twsbr-laptop-{tag}-{expiry}', f'twl{tag}', LAPTOP_ADDRESS)
         self.processes: list[subprocess.Popen[Any]] = []
         self._reaper: subprocess.Popen[bytes] | None = None
 
@@ -107,17 +136,17 @@ class TwoHostBed:
         self._remove()
 
     def _cleanup_script(self) -> str:
-        parts = [
-            f'for p in $(ip netns pids {h.netns} 2>/dev/null); do kill -KILL $p; done; '
-            f'ip netns del {h.netns} 2>/dev/null'
-            for h in self.hosts
-        ]
-        return '; '.join(parts) + '; true'
+        return '; '.join(_cleanup_command(h.netns) for h in self.hosts) + '; true'
 
     def _create(self) -> None:
-        # The reaper first, so even a half-made bed goes away.
+        remove_expired()
+        # The reaper first, so even a half-made bed goes away. It waits for the end of the
+        # time limit or of this process (a killed test leaves no real-time process behind).
+        wait = (f'end=$(( $(date +%s) + {math.ceil(self.lifetime_s)} )); '
+                f'while [ "$(date +%s)" -lt "$end" ] && kill -0 {os.getpid()} 2>/dev/null; '
+                'do sleep 1; done')
         self._reaper = subprocess.Popen(
-            ['sh', '-c', f'sleep {self.lifetime_s:.0f}; {self._cleanup_script()}'],
+            ['sh', '-c', f'{wait}; {self._cleanup_script()}'],
             start_new_session=True, stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )

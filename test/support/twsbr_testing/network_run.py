@@ -486,7 +486,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
                          laptop_env, stdout=out)
             if importlib.util.find_spec(LIVE_VIEW_MODULE.split('.')[0]) is not None:
                 ps.start('live_view', laptop, [*laptop_cpu, py, '-m', LIVE_VIEW_MODULE, '--host',
-                                               '127.0.0.1'], laptop_env)
+                                               '127.0.0.1', *plan.tool_args], laptop_env)
             for role in REMOTE_ROLES:
                 remote[role] = ps.start(
                     f'sub_{role}', laptop,
