@@ -30,6 +30,7 @@ Real time: run it alone (``flock /tmp/twsbr-rt.lock``); ``pytest -s`` prints the
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -68,8 +69,12 @@ MAX_PSI_RAD = 0.2
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-@pytest.mark.skipif(UNAVAILABLE is not None, reason=f'no network namespaces: {UNAVAILABLE}')
 def test_remote_tools_over_a_network(ros_env: dict[str, str], tmp_path: Path) -> None:
+    if UNAVAILABLE is not None:
+        # CI installs the tools (.ci/run): there only missing privileges may skip the test.
+        if netbed.missing_tools() and os.environ.get('CI') == 'true':
+            pytest.fail(f'network bed tools missing in CI: {UNAVAILABLE}')
+        pytest.skip(f'no network namespaces: {UNAVAILABLE}')
     runs = {
         d: run_bed(Plan(discovery=d, tool_args=('--best-effort',)), ros_env, tmp_path / d)
         for d in DISCOVERY_MODES

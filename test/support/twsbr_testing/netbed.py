@@ -86,10 +86,19 @@ def remove_expired(now: float | None = None) -> list[str]:
     return expired
 
 
+#: Commands the bed runs -> the Debian package that has them (.ci/run installs them).
+TOOLS = {'ip': 'iproute2', 'sysctl': 'procps', 'taskset': 'util-linux'}
+
+
+def missing_tools() -> list[str]:
+    """``command (package)`` of each command of :data:`TOOLS` that is not on PATH."""
+    return [f'{cmd} ({pkg})' for cmd, pkg in TOOLS.items() if shutil.which(cmd) is None]
+
+
 def unavailable_reason() -> str | None:
     """Why no bed can be made on this machine (None: it can), in one line."""
-    if shutil.which('ip') is None:
-        return 'iproute2 (`ip`) is not installed'
+    if missing := missing_tools():
+        return f'not installed: {", ".join(missing)}'
     if os.geteuid() != 0:
         return 'network namespaces need root (CAP_NET_ADMIN)'
     name = f'twsbr-probe-{secrets.token_hex(3)}'
