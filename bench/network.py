@@ -7,8 +7,8 @@ minutes)::
 
 Three runs of the bed of ``test/graph/test_network.py`` (:mod:`twsbr_testing.network_run`:
 network namespaces "robot" and "laptop" joined by a veth; the four nodes in real time at
-200 Hz on the robot, ``twsbr-record``, ``twsbr-echo`` and three remote subscribers that
-misbehave on cue on the laptop, then the veth down for 2 s):
+200 Hz on the robot, ``twsbr-record``, ``twsbr-echo``, ``twsbr-foxglove`` and three remote
+subscribers that misbehave on cue on the laptop, then the veth down for 2 s):
 
 1. the laptop's subscribers best effort (``--best-effort``, the README's recommendation),
    SUBNET discovery;
@@ -66,17 +66,18 @@ def conditions(results: list[dict[str, Any]], seconds: float) -> str:
     p = Plan()
     load = ', '.join(f"{r['load_before'][0]:.1f}" for r in results)
     priority = ', '.join(sorted({str(r['robot_priority']) for r in results}))
+    laptop = ', '.join(sorted({str(r.get('laptop_priority', 0)) for r in results}))
     return (
         f'Conditions: {platform.system()} {platform.release()}, {os.cpu_count()} CPUs shared '
         f'with the other engineers\' jobs (1-min load average at the start of each run: '
         f'{load}); {len(results)} runs in {seconds:.0f} s. The robot\'s processes run '
         f'SCHED_RR (priority {priority}, as a robot\'s control loop would; without '
-        'it the machine\'s other load sets the tail) on the first CPU, the laptop\'s with '
-        'the default scheduler on the last (two hosts, a CPU each). Scenario: upright start, '
-        'a 1 m '
-        'move, a 0.05 rad slope and scenario 1\'s disturbances, '
-        f'{RATE_HZ:g} Hz. Phases of one run: robot alone {p.alone_s:g} s; recorder and echo '
-        f'{p.tools_s:g} s (after the readers below leave); {p.pairs} pairs of '
+        'it the machine\'s other load sets the tail) on the first CPU, the laptop\'s '
+        f'SCHED_RR priority {laptop} on the last (two hosts, a CPU each; without it the '
+        'laptop\'s tools fall behind). Scenario: upright start, a 1 m move, a 0.05 rad slope '
+        'and scenario 1\'s disturbances, '
+        f'{RATE_HZ:g} Hz. Phases of one run: robot alone {p.alone_s:g} s; recorder, echo and '
+        f'live view {p.tools_s:g} s (after the readers below leave); {p.pairs} pairs of '
         f'{p.window_s:g} s windows with {len(REMOTE_ROLES)} more remote readers of the '
         f'loop\'s {len(LOOP_TOPICS)} topics reading normally, then misbehaving (one sleeps '
         f'{1000 * p.slow_delay_s:g} ms per message, one stops spinning, one SIGSTOPped; '

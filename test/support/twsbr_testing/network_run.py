@@ -19,7 +19,8 @@ system clock from the first sample:
    stopped with SIGSTOP (its DDS threads frozen too: no acknowledgement at all). The window
    ends :data:`AFTER_RESUME_S` after they are back to normal (SIGCONT), so a catch-up burst
    after the stall counts against it. Transitions are not measured;
-4. the three unsubscribe; ``tools_s`` of the recorder and echo alone (window ``tools``);
+4. the three unsubscribe; ``tools_s`` of the recorder, echo and live view alone (window
+   ``tools``);
 5. the veth down for ``link_down_s``, then up, and ``after_link_s`` more (window ``link``);
 
 after which the sockets of every process are audited, the tools are stopped (the recorder
@@ -28,11 +29,16 @@ publication of ``control_effort`` - publication of ``measured_positions`` (same 
 source timestamps, so the probe's own scheduling does not enter).
 
 Load: the robot's processes run ``SCHED_RR`` (:attr:`Plan.robot_priority`), as a robot's
-control loop would, on the first CPU; the laptop's with the default scheduler on the last
-(:func:`cpu_prefixes`). Two hosts have a CPU each; here they share a machine with other jobs,
-and neither the laptop's CPU time nor that other load must pass for an effect of the network
-on the robot. What the robot's processes do for remote readers (sends, repairs, discovery)
-still competes within the robot, which is what the bed measures.
+control loop would, on the first CPU; the laptop's ``SCHED_RR`` at a lower priority
+(:attr:`Plan.laptop_priority`) on the last (:func:`cpu_prefixes`). Two hosts have a CPU each;
+here they share a machine with other jobs, and neither the laptop's CPU time nor that other
+load must pass for an effect of the network on the robot. The laptop needs its priority as
+much as the robot: with the default scheduler its six processes share one session's slice of
+the CPU with every other engineer's session (the kernel's autogroups; nice does not help),
+and under a load of 10-15 they got a few per cent each, so the recorder fell tens of seconds
+behind and its bag ended before the link loss (2 of 5 runs). What the robot's processes do
+for remote readers (sends, repairs, discovery) still competes within the robot, which is what
+the bed measures.
 """
 
 from __future__ import annotations
@@ -101,6 +107,9 @@ class Plan:
     tool_args: tuple[str, ...] = ()
     #: SCHED_RR priority of the robot's processes (0: the default scheduler).
     robot_priority: int = 20
+    #: SCHED_RR priority of the laptop's processes, below the robot's (0: the default
+    #: scheduler).
+    laptop_priority: int = 10
 
     @property
     def run_s(self) -> float:
@@ -154,6 +163,7 @@ class BedRun:
     load_before: tuple[float, float, float]
     load_after: tuple[float, float, float]
     robot_priority: int  # SCHED_RR priority the robot's processes got (0: none)
+    laptop_priority: int  # SCHED_RR priority the laptop's processes got (0: none)
 
     # ------------------------------------------------------------------------------
     def period_ns(self) -> int:
@@ -430,6 +440,9 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
     def rt(offset: int = 0) -> list[str]:
         return [*robot_cpu, *(['chrt', '-r', str(priority + offset)] if priority else [])]
 
+    laptop_priority = plan.laptop_priority if can_use_priority(plan.laptop_priority) else 0
+    laptop_cpu = [*laptop_cpu, *(['chrt', '-r', str(laptop_priority)] if laptop_priority else [])]
+
     with TwoHostBed(lifetime_s=plan.run_s + 240.0,
                     multicast=plan.discovery == 'subnet') as bed:
         ps = _Processes(bed, workdir)
@@ -573,6 +586,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
         load_before=load_before,
         load_after=os.getloadavg(),
         robot_priority=priority,
+        laptop_priority=laptop_priority,
     )
 
 
@@ -610,6 +624,7 @@ def summary(run: BedRun) -> dict[str, Any]:
         'fell': run.fell(),
         'fault': run.diagnostics.get('twsbr_controller', {}).get('fault'),
         'robot_priority': run.robot_priority,
+        'laptop_priority': run.laptop_priority,
         'sockets': run.sockets_seen,
         'socket_violations': run.socket_violations,
         'load_before': [round(v, 1) for v in run.load_before],
