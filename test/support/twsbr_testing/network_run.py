@@ -36,7 +36,7 @@ load must pass for an effect of the network on the robot. The laptop needs its p
 much as the robot: with the default scheduler its six processes share one session's slice of
 the CPU with every other engineer's session (the kernel's autogroups; nice does not help),
 and under a load of 10-15 they got a few per cent each, so the recorder fell tens of seconds
-behind and its bag ended before the link loss (2 of 5 runs). What the robot's processes do
+behind and its bag ended before the link loss (3 of 5 runs). What the robot's processes do
 for remote readers (sends, repairs, discovery) still competes within the robot, which is what
 the bed measures.
 """
