@@ -6,7 +6,9 @@ QoS of the graph (see the package README / report):
   variables): reliable, volatile, keep-last depth 1000 -- in lockstep nothing may be dropped,
   and a depth of 1000 (5 s at 200 Hz) rides out a slow recorder without blocking the publisher;
 * ``/clock``: reliable, keep-last depth 1000 (as deep as the data path: a recorder that
-  falls behind must not lose ``/clock`` samples first).
+  falls behind must not lose ``/clock`` samples first);
+* subscribers on another machine than the robot (recorder, echo, live view on a laptop):
+  best effort, :data:`~twsbr_common.qos.MONITOR_QOS` (see :mod:`twsbr_common.qos`).
 
 A node waits at exit until its reliable subscribers acknowledged what it published
 (:func:`wait_for_acknowledgements`), so the last samples reach a recorder.

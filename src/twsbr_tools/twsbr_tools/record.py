@@ -12,6 +12,9 @@ The bag is what Jazzy's rosbag2 writes (:mod:`twsbr_tools.bagwriter`): metadata 
 description hash (RIHS01), the message definition and the publishers' offered QoS profiles
 (on MCAP channels too, with ``topic_type_hash``). Subscriptions are raw: the CDR bytes that
 arrive are written as they are. A topic enters the bag with its first message.
+``--best-effort`` subscribes best effort, for a recorder on another machine than the robot: it
+is then never sent a repair, so it cannot make the robot's writers do any work for it (README,
+"Deploying on a robot"); what it misses is counted as lost.
 
 **Types.** The twsbr topics always carry the type of the topic contract
 (:mod:`twsbr_tools.contract`), never the first type seen in the graph: a publisher of another
@@ -160,8 +163,10 @@ class Recorder(Node):
         use_sim_time: bool = False,
         ready_topic: str | None = None,
         check_stamps: bool = False,
+        best_effort: bool = False,
     ) -> None:
         super().__init__('twsbr_record', context=context, start_parameter_services=False)
+        self._best_effort = best_effort
         if use_sim_time:
             self.set_parameters([Parameter('use_sim_time', value=True)])
         self._writer = writer
@@ -267,7 +272,7 @@ class Recorder(Node):
         cell: list[Any] = []  # the subscription, for its publisher count
         sub = self.create_subscription(
             cls, topic, self._callback(topic, stats, cell),
-            msgtypes.subscription_qos([i.qos_profile for i in infos]),
+            msgtypes.subscription_qos([i.qos_profile for i in infos], self._best_effort),
             raw=True, event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost),
         )
         cell.append(sub)
@@ -401,6 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--check-stamps', action='store_true',
                         help='lockstep graph: every sample topic has one message per sample '
                         'stamp; count the stamps a topic lacks that another has as lost')
+    parser.add_argument('--best-effort', action='store_true',
+                        help='subscribe best effort: for a recorder on another machine than '
+                        'the robot, which then never makes the robot repair what it missed '
+                        '(what it misses is counted as lost)')
     return parser
 
 
@@ -565,7 +574,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             node = Recorder(
                 context, writer, requested, scan_period=args.scan_period,
                 use_sim_time=args.use_sim_time, ready_topic=args.ready_topic,
-                check_stamps=args.check_stamps,
+                check_stamps=args.check_stamps, best_effort=args.best_effort,
             )
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
