@@ -43,6 +43,7 @@ setup(
     entry_points={
         'console_scripts': [
             'twsbr-launch = twsbr_bringup.launch:main',
+            'twsbr-container = twsbr_bringup.container:main',
             'twsbr-reset = twsbr_bringup.reset:main',
         ],
     },

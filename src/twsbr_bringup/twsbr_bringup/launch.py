@@ -17,6 +17,10 @@ written with the offline simulator's writers (:mod:`twsbr_offline.io`,
 :mod:`twsbr_offline.figures`); the verdict line (:func:`twsbr_offline.metrics.run_verdict`) goes
 to stderr. SIGINT / SIGTERM to the launcher are forwarded.
 
+``--composed`` starts the four nodes in ONE process instead, ``twsbr-container sim observer
+reference controller`` (:mod:`twsbr_bringup.container`: one rclpy context, one executor), with
+the same parameters; the monitor stays in the launcher's process, off the graph's thread.
+
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
 a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
 """
@@ -268,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG, description='Run the twsbr ROS 2 graph on a scenario and record it.'
     )
     add_plant_flag(parser, choices=('mujoco',))
+    parser.add_argument('--composed', action='store_true',
+                        help='run the four nodes in one process with one executor '
+                             '(twsbr-container) instead of four processes')
     parser.add_argument('--record', action='store_true',
                         help='also record a rosbag2 bag (MCAP) into OUT/bag with twsbr-record')
     parser.add_argument('--no-figures', action='store_true', help='skip DIR/figures/*.png')
@@ -299,7 +306,12 @@ def _model_plant(plant: str | None) -> str | None:
 
 
 def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
-    """Node processes of the chosen plant: the model simulator, or MuJoCo + adapter."""
+    """Node processes of the chosen plant: the model simulator (four processes, or with
+    ``--composed`` one container process, key ``sim``), or MuJoCo + adapter."""
+    if getattr(args, 'composed', False):
+        from twsbr_bringup.container import GRAPH, container_command
+
+        return {'sim': container_command(GRAPH, launch_values(args))}
     if args.plant == 'mujoco':
         from twsbr_mujoco.graph import graph_commands as mujoco_commands  # optional package
 
@@ -329,6 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args
     if args.out is None:
         return report_error('--out DIR is required', PROG)
+    if args.composed and args.plant == 'mujoco':
+        return report_error('--composed composes the model simulator: not with --plant mujoco',
+                            PROG)
     if args.plant == 'mujoco' and importlib.util.find_spec('twsbr_mujoco') is None:
         return report_error('--plant mujoco needs the twsbr_mujoco package', PROG)
     if args.record and importlib.util.find_spec('twsbr_tools') is None:

@@ -182,9 +182,21 @@ def spin_until(
 def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] | None) -> int:
     """Init rclpy, build the node, spin it with :func:`make_executor`, return an exit status.
 
-    The node may define ``done`` (an ``rclpy.task.Future``): then spinning stops when it
-    completes and its result (an int) is the exit status. A configuration error raised while
-    building the node is logged and gives :data:`EXIT_CONFIG_ERROR` without spinning.
+    One node of :func:`run_nodes` (see there).
+    """
+    return run_nodes([factory], logger_name, argv)
+
+
+def run_nodes(
+    factories: Sequence[Callable[[], Node]], logger_name: str, argv: Sequence[str] | None
+) -> int:
+    """Init rclpy, build the nodes in order, spin them all in ONE :func:`make_executor`
+    executor (a process of composed nodes: ``twsbr-container``), return an exit status.
+
+    A node may define ``done`` (an ``rclpy.task.Future``): then spinning stops when the first
+    such node's ``done`` completes and its result (an int) is the exit status. A
+    configuration error raised while building a node is logged and gives
+    :data:`EXIT_CONFIG_ERROR` without spinning (the nodes built so far are destroyed).
     SIGINT / SIGTERM stop the spinning between callbacks (never inside one, so no publish
     hits a shut-down context) and give 0.
     """
@@ -203,29 +215,33 @@ def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] 
         s: signal.signal(s, lambda signum, frame: signals.append(signum))
         for s in (signal.SIGINT, signal.SIGTERM)
     }
-    node: Node | None = None
+    nodes: list[Node] = []
     try:
         try:
-            node = factory()
+            for factory in factories:
+                nodes.append(factory())
         except CONFIG_ERRORS as exc:
             rclpy.logging.get_logger(logger_name).error(f'invalid configuration: {one_line(exc)}')
             return EXIT_CONFIG_ERROR
         # A steady no-op timer keeps the executor waking up even when no message arrives (the
         # end of a lockstep run): the EventsExecutor's bounded spin can otherwise block in C++
         # past its timeout, and the SIGINT/SIGTERM flag is only seen between spins.
-        node.create_timer(WAKE_PERIOD_S, _no_op, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        nodes[0].create_timer(WAKE_PERIOD_S, _no_op,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         executor = make_executor()
-        executor.add_node(node)
-        done = getattr(node, 'done', None) or Future()
+        for node in nodes:
+            executor.add_node(node)
+        done = next((d for d in (getattr(n, 'done', None) for n in nodes) if d), None)
+        done = done or Future()
         try:
-            spin_until(executor, done, node.context, lambda: bool(signals))
+            spin_until(executor, done, nodes[0].context, lambda: bool(signals))
             return int(done.result()) if done.done() else 0
         except (KeyboardInterrupt, ExternalShutdownException):
             return 0
         finally:
             executor.shutdown(timeout_sec=1.0)
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
         for s, handler in previous.items():
