@@ -29,9 +29,12 @@ from __future__ import annotations
 import importlib
 import sys
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
+from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from twsbr_common.params import node_executable, node_parameters, ros_arguments, route
 from twsbr_common.runtime import EXIT_CONFIG_ERROR, run_nodes
@@ -97,6 +100,66 @@ def container_command(
         rules = ros_arguments(routed[name])
         args += [f'{node}:{rule}' if rule != '-p' else rule for rule in rules]
     return [*node_executable('twsbr_bringup.container', python), *names, '--ros-args', *args]
+
+
+def compose(context: Context, names: Sequence[str], values: Mapping[str, Any]) -> list[Node]:
+    """Build the components ``names`` in ``context`` with tunable ``values`` (routed as by
+    :func:`container_command`, given as ``parameter_overrides``), in :data:`COMPONENTS` order.
+
+    The caller adds them to one executor and destroys them.
+
+    Raises:
+        ConfigError: a value none of the nodes declares; a node's own configuration error
+            (see :data:`twsbr_common.runtime.CONFIG_ERRORS`) propagates after the nodes
+            built so far are destroyed.
+    """
+    names = component_names(names)
+    routed = route(values, node_parameters([(n, COMPONENTS[n][0]) for n in names]))
+    lockstep = values.get('mode', tunable('mode').default) == 'lockstep'
+    nodes: list[Node] = []
+    try:
+        for name in names:
+            overrides = [Parameter(k, value=list(v) if isinstance(v, tuple) else v)
+                         for k, v in routed[name].items()]
+            if lockstep:
+                overrides.append(Parameter('use_sim_time', value=True))
+            nodes.append(component_factory(name)(context=context, parameter_overrides=overrides))
+    except BaseException:
+        for node in reversed(nodes):
+            node.destroy_node()
+        raise
+    return nodes
+
+
+class BagRecorder:
+    """``twsbr-record``'s :class:`~twsbr_tools.record.Recorder` composed into a process:
+    an MCAP bag at ``path`` of the default topics, for the executor of the graph.
+
+    In the graph's executor its callbacks run in arrival order between the graph's, so a
+    lockstep graph cannot outrun it (a recorder process falls behind a composed graph, and
+    the keep-last queues then drop samples). ``ready_topic``: the start-up handshake topic.
+    """
+
+    def __init__(self, context: Context, path: Path, ready_topic: str | None = None) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        from twsbr_tools.record import DEFAULT_TOPICS, Recorder
+
+        self.path = path
+        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.set_custom_data('recorder', f'{PROG} (composed twsbr-record)')
+        self.writer.open()
+        self.node = Recorder(context, self.writer, [t for t, _ in DEFAULT_TOPICS],
+                             dict(DEFAULT_TOPICS), ready_topic=ready_topic)
+
+    def close(self) -> str | None:
+        """Stop recording and close the bag; what was lost (one line), or None."""
+        self.node.stop()
+        self.writer.close()
+        lost = {t: s.received - s.written for t, s in self.node.stats.items()
+                if s.received != s.written}
+        self.node.destroy_node()
+        return f'messages not written to {self.path}: {lost}' if lost else None
 
 
 def _split(argv: Sequence[str]) -> tuple[list[str], list[str]]:

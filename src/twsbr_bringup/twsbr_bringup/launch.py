@@ -17,9 +17,11 @@ written with the offline simulator's writers (:mod:`twsbr_offline.io`,
 :mod:`twsbr_offline.figures`); the verdict line (:func:`twsbr_offline.metrics.run_verdict`) goes
 to stderr. SIGINT / SIGTERM to the launcher are forwarded.
 
-``--composed`` starts the four nodes in ONE process instead, ``twsbr-container sim observer
-reference controller`` (:mod:`twsbr_bringup.container`: one rclpy context, one executor), with
-the same parameters; the monitor stays in the launcher's process, off the graph's thread.
+``--composed`` runs the four nodes in the launcher's own process instead
+(:func:`twsbr_bringup.container.compose`, as ``twsbr-container`` does), in the monitor's
+context and executor (one EventsExecutor), with the same parameters. The monitor's callbacks
+then run in the order the messages arrived, between the graph's, so it cannot fall behind and
+lose samples however fast the graph runs; a ``--record`` recorder stays a process of its own.
 
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
 a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
@@ -53,10 +55,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
+from twsbr_bringup.container import GRAPH, BagRecorder, compose
 from twsbr_common import topics
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
 from twsbr_common.params import node_parameters, process_commands
-from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
+from twsbr_common.runtime import (
+    CONFIG_ERRORS,
+    DATA_QOS,
+    LATCHED_QOS,
+    one_line,
+    spin_until,
+    stamp_ns,
+)
 from twsbr_core.loop import COLUMNS
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario
@@ -307,11 +317,9 @@ def _model_plant(plant: str | None) -> str | None:
 
 def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
     """Node processes of the chosen plant: the model simulator (four processes, or with
-    ``--composed`` one container process, key ``sim``), or MuJoCo + adapter."""
+    ``--composed``: none, they run in the launcher), or MuJoCo + adapter."""
     if getattr(args, 'composed', False):
-        from twsbr_bringup.container import GRAPH, container_command
-
-        return {'sim': container_command(GRAPH, launch_values(args))}
+        return {}  # in the launcher's process: see main()
     if args.plant == 'mujoco':
         from twsbr_mujoco.graph import graph_commands as mujoco_commands  # optional package
 
@@ -332,6 +340,14 @@ def _stop_children(procs: dict[str, subprocess.Popen[bytes]]) -> None:
         for p in alive:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 p.wait(max(0.0, deadline - time.monotonic()))
+
+
+def _sim_status(procs: dict[str, subprocess.Popen[bytes]], composed: list[Node]) -> int | None:
+    """The simulator's exit status (process, or composed node's ``done``), None while it runs."""
+    if composed:
+        done: Future = composed[0].done
+        return int(done.result()) if done.done() else None
+    return procs['sim'].poll()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -369,6 +385,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     monitor = Monitor(context, wait_for_bag=args.record)
     executor = make_executor(context)
     executor.add_node(monitor)
+    composed: list[Node] = []
+    bag: BagRecorder | None = None
+    if args.composed:
+        try:
+            composed = compose(context, GRAPH, values)
+        except CONFIG_ERRORS as exc:
+            monitor.destroy_node()
+            context.try_shutdown()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+            return report_error(one_line(exc), PROG)
+        for node in composed:
+            executor.add_node(node)
+        if args.record:
+            bag = BagRecorder(context, out / 'bag', BAG_READY)
+            executor.add_node(bag.node)
     stopped = Future()
     spinner = threading.Thread(
         target=spin_until, args=(executor, stopped, context), name='twsbr-monitor',
@@ -381,7 +413,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     wall_start = time.monotonic()
     recorder: dict[str, subprocess.Popen[bytes]] = {}
     try:
-        if args.record:
+        if args.record and bag is None:
             recorder['record'] = subprocess.Popen(
                 record_command(out), env=env, start_new_session=True
             )
@@ -394,7 +426,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'twsbr-launch: signal {stop.signum}; stopping', file=sys.stderr)
                 status = 128 + stop.signum
                 break
-            sim_code = procs['sim'].poll()
+            sim_code = _sim_status(procs, composed)
             if sim_code is not None:
                 if sim_code != 0:
                     print(f'twsbr-launch: sim exited with status {sim_code}', file=sys.stderr)
@@ -420,6 +452,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         _stop_children(recorder)  # last: it closes the bag after the nodes have stopped
         stopped.set_result(None)
         spinner.join(timeout=5.0)
+        lost = bag.close() if bag is not None else None
+        if lost is not None:
+            print(f'twsbr-launch: {lost}', file=sys.stderr)
+            status = status or EXIT_NODE_FAILED
+        for node in composed:
+            node.destroy_node()
         context.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
