@@ -62,24 +62,38 @@ SCENARIO = 'paper_scenario_1'
 REALTIME_SCENARIO = Path(__file__).resolve().with_name('realtime_upright.yaml')
 LOCKSTEP_S = 20.0
 LOCKSTEP_RATE_HZ = 200.0
-TARGET_STEPS_S = 1000.0
+#: Lockstep targets [steps/s] (issue 13): composed, four processes; and the largest
+#: slow-down the launcher's monitor may cause.
+TARGET_COMPOSED_STEPS_S = 3000.0
+TARGET_STEPS_S = 2000.0
+TARGET_MONITOR_RATIO = 1.2
 #: Lockstep runs without the monitor (the median is compared with the target).
 LOCKSTEP_REPEATS = 3
-REALTIME_S = 30.0
-#: Real-time runs: (label, TWSBR_EXECUTOR, rate [Hz], simulated/wall seconds).
+REALTIME_S = 60.0
+#: Real-time runs: (label, TWSBR_EXECUTOR, rate [Hz], simulated/wall seconds, composed).
 REALTIME_RUNS = (
-    ('events', 'events', 1000.0, REALTIME_S),
-    ('single', 'single', 1000.0, REALTIME_S),
-    ('events', 'events', 500.0, 20.0),
-    ('single', 'single', 500.0, 20.0),
+    ('composed', 'events', 1000.0, REALTIME_S, True),
+    ('processes', 'events', 1000.0, 30.0, False),
+    ('processes', 'events', 500.0, REALTIME_S, False),
+)
+#: ``--with-single``: the four processes with the SingleThreadedExecutor too.
+SINGLE_RUNS = (
+    ('single', 'single', 1000.0, 30.0, False),
+    ('single', 'single', 500.0, 20.0, False),
 )
 DEADLINE_NS = 1_000_000
-TARGET_P99_NS = 1_000_000
+#: p99 latency targets [ns] (issue 13): composed at 1 kHz, four processes at 500 Hz.
+TARGET_P99_NS = {(True, 1000.0): 1_000_000, (False, 500.0): 2_000_000}
+#: The README block of :func:`markdown` (``--readme``; test/test_bench_graph.py checks it).
+README_BEGIN = '<!-- graph-bench:begin -->'
+README_END = '<!-- graph-bench:end -->'
 NODES = (
     ('observer', 'twsbr_observer.observer_node'),
     ('reference', 'twsbr_reference.reference_node'),
     ('controller', 'twsbr_controller.controller_node'),
 )
+#: The composition entry point (``twsbr-container``).
+CONTAINER = 'twsbr_bringup.container'
 STEPS_RE = re.compile(r'(\d+) samples, t = [\d.]+ s, wall ([\d.]+) s \((\d+) steps/s\)')
 #: Domain IDs of the bench (the tests take 1..100 from the same lock directory).
 DOMAIN_RANGE = range(101, 201)
@@ -148,29 +162,40 @@ class GraphRun:
     cpu_s: dict[str, float]
 
 
+def _targeted(node: str, params: list[str]) -> list[str]:
+    """``-p name:=value`` rules as rcl's node-targeted ``-p node:name:=value``."""
+    return [arg if arg == '-p' else f'{node}:{arg}' for arg in params]
+
+
 def run_graph(env: dict[str, str], sim_params: list[str], common: list[str],
-              timeout: float, rate_hz: float) -> GraphRun:
+              timeout: float, rate_hz: float, composed: bool = False) -> GraphRun:
     """Start the three downstream nodes and the simulator; wait for the simulator to exit.
 
-    The observer gets the rate too: its dropout monitor is sized from it."""
+    ``composed``: the four in one ``twsbr-container`` process instead (its CPU time is
+    reported as ``container``). The observer gets the rate too: its dropout monitor is sized
+    from it."""
     py = sys.executable
     own = {name: _param('rate', rate_hz) if name == 'observer' else [] for name, _ in NODES}
-    procs = {
-        name: subprocess.Popen([py, '-m', module, '--ros-args', *common, *own[name]], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)
-        for name, module in NODES
-    }
+    procs: dict[str, subprocess.Popen[str]] = {}
+    if composed:
+        cmd = [py, '-m', CONTAINER, 'sim', *(name for name, _ in NODES), '--ros-args', *common,
+               *_targeted('twsbr_sim', sim_params),
+               *_targeted('twsbr_observer', own['observer'])]
+    else:
+        procs = {
+            name: subprocess.Popen([py, '-m', module, '--ros-args', *common, *own[name]],
+                                   env=env, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL, start_new_session=True)
+            for name, module in NODES
+        }
+        cmd = [py, '-m', 'twsbr_sim.sim_node', '--ros-args', *common, *sim_params]
     lines: list[str] = []
     start: dict[str, float] = {}
     end: dict[str, float] = {}
     try:
-        sim = subprocess.Popen(
-            [py, '-m', 'twsbr_sim.sim_node', '--ros-args', *common, *sim_params],
-            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-            start_new_session=True,
-        )
-        procs['sim'] = sim
+        sim = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+        procs['container' if composed else 'sim'] = sim
         timer = threading.Timer(timeout, sim.kill)
         timer.start()
         assert sim.stderr is not None
@@ -199,19 +224,22 @@ class Lockstep:
     cpu_us_per_step: dict[str, float]
 
 
-def lockstep(env: dict[str, str]) -> Lockstep:
-    """Four processes, no recorder."""
+def lockstep(env: dict[str, str], composed: bool = False) -> Lockstep:
+    """Four processes (or the four composed in one), no recorder."""
     common = _param('scenario', SCENARIO) + _param('use_sim_time', True)
     sim = (_param('mode', 'lockstep') + _param('wait_for_monitor', False)
            + _param('duration', LOCKSTEP_S) + _param('rate', LOCKSTEP_RATE_HZ))
-    run = run_graph(env, sim, common, timeout=120, rate_hz=LOCKSTEP_RATE_HZ)
+    run = run_graph(env, sim, common, timeout=120, rate_hz=LOCKSTEP_RATE_HZ, composed=composed)
     n, wall, rate = _sim_result(run.stderr)
     return Lockstep(n, wall, rate, {k: 1e6 * v / n for k, v in run.cpu_s.items()})
 
 
-def lockstep_launcher(env: dict[str, str], out: Path) -> tuple[int, float, float, float | None]:
-    """``twsbr-launch`` (with its monitor): (samples, wall, sim steps/s, monitor steps/s)."""
-    cmd = [sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', SCENARIO,
+def lockstep_launcher(env: dict[str, str], out: Path, composed: bool = False
+                      ) -> tuple[int, float, float, float | None]:
+    """``twsbr-launch`` (with its monitor; ``--composed``: the nodes in its process):
+    (samples, wall, sim steps/s, monitor steps/s)."""
+    cmd = [sys.executable, '-m', 'twsbr_bringup.launch', *(['--composed'] if composed else []),
+           '--scenario', SCENARIO,
            '--mode', 'lockstep', '--duration', str(LOCKSTEP_S), '--rate', str(LOCKSTEP_RATE_HZ),
            '--no-figures', '--timeout', '120', '--out', str(out)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=150)
@@ -238,6 +266,7 @@ class Latency:
     behind: int = 0  # ticks the simulator fell behind wall time over the run
     gap_max_ns: float = math.nan
     fell_at: float | None = None
+    composed: bool = False
     unmatched: int = 0  # measurements before the probe's first command (left out)
     cpu_us_per_sample: dict[str, float] = field(default_factory=dict)
 
@@ -251,8 +280,9 @@ def _percentile(sorted_values: list[int], q: float) -> float:
 
 
 def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
-             seconds: float) -> Latency:
-    """The graph in real-time mode, observed by an in-process probe node."""
+             seconds: float, composed: bool = False) -> Latency:
+    """The graph in real-time mode (``composed``: in one container process), observed by an
+    in-process probe node."""
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -305,9 +335,10 @@ def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
     common = _param('scenario', REALTIME_SCENARIO)
     sim = (_param('mode', 'realtime') + _param('rate', rate_hz)
            + _param('duration', seconds) + _param('wait_for_monitor', True))
-    result = Latency(label, rate_hz, seconds)
+    result = Latency(label, rate_hz, seconds, composed=composed)
     try:
-        run = run_graph(node_env, sim, common, timeout=seconds + 60, rate_hz=rate_hz)
+        run = run_graph(node_env, sim, common, timeout=seconds + 60, rate_hz=rate_hz,
+                        composed=composed)
         time.sleep(0.2)  # last messages in flight
     finally:
         stopped.set_result(None)
@@ -361,12 +392,142 @@ def _cpu(per: dict[str, float]) -> str:
     return f'{parts}; total {sum(per.values()):.0f}'
 
 
+def _missed(r: Latency) -> int:
+    """Missed deadlines of a real-time run: samples over 1 ms or without a command, plus the
+    ticks the simulator fell behind wall time."""
+    return r.over_deadline + r.behind
+
+
+def _latency_row(r: Latency) -> dict[str, object]:
+    def us(ns: float) -> float | None:
+        return None if math.isnan(ns) else round(ns / 1000, 1)
+
+    return {
+        'label': r.label, 'composed': r.composed, 'rate_hz': r.rate_hz, 'seconds': r.seconds,
+        'samples': r.samples, 'commanded': r.commanded, 'p50_us': us(r.p50_ns),
+        'p99_us': us(r.p99_ns), 'max_us': us(r.max_ns), 'over_deadline': r.over_deadline,
+        'late_ticks': r.late_ticks, 'behind': r.behind, 'missed': _missed(r),
+        'fell_at_s': r.fell_at, 'unmatched': r.unmatched,
+        'cpu_us_per_sample': {k: round(v, 1) for k, v in r.cpu_us_per_sample.items()},
+    }
+
+
+def figures(composed: list[Lockstep], processes: list[Lockstep],
+            launcher: dict[str, tuple[int, float, float, float | None]],
+            latencies: list[Latency]) -> dict[str, object]:
+    """The named figures of one bench run (``--json``; issue 13)."""
+    med_c = statistics.median(r.steps_s for r in composed)
+    med_p = statistics.median(r.steps_s for r in processes)
+    best_c = max(composed, key=lambda r: r.steps_s)
+    best_p = max(processes, key=lambda r: r.steps_s)
+    out: dict[str, object] = {
+        'lockstep_composed_steps_per_s': round(med_c, 1),
+        'lockstep_processes_steps_per_s': round(med_p, 1),
+        'lockstep_composed_runs': [round(r.steps_s, 1) for r in composed],
+        'lockstep_processes_runs': [round(r.steps_s, 1) for r in processes],
+        'lockstep_launcher_processes_steps_per_s': round(launcher['processes'][2], 1),
+        'lockstep_launcher_composed_steps_per_s': round(launcher['composed'][2], 1),
+        'lockstep_monitor_ratio': round(med_p / launcher['processes'][2], 3),
+        'lockstep_composed_monitor_ratio': round(med_c / launcher['composed'][2], 3),
+        'lockstep_cpu_us_per_step': {
+            'processes': {k: round(v, 1) for k, v in best_p.cpu_us_per_step.items()},
+            'composed': {k: round(v, 1) for k, v in best_c.cpu_us_per_step.items()},
+        },
+        'realtime': [_latency_row(r) for r in latencies],
+    }
+    for r in latencies:
+        key = f'realtime_{r.label}_{r.rate_hz:.0f}hz'
+        if r.label not in ('composed', 'processes'):
+            continue
+        out[f'{key}_p99_us'] = _latency_row(r)['p99_us']
+        out[f'{key}_missed'] = _missed(r)
+        out[f'{key}_fell_at_s'] = r.fell_at
+    return out
+
+
+def _met(ok: bool) -> str:
+    return 'met' if ok else 'not met'
+
+
+def markdown(fig: dict[str, object]) -> str:
+    """The README block (between :data:`README_BEGIN` and :data:`README_END`) of one run's
+    figures, as written by ``--json``."""
+    cpu = fig['lockstep_cpu_us_per_step']
+    proc_cpu = cpu['processes']
+    comp, proc = fig['lockstep_composed_steps_per_s'], fig['lockstep_processes_steps_per_s']
+    launch_c = fig['lockstep_launcher_composed_steps_per_s']
+    launch_p = fig['lockstep_launcher_processes_steps_per_s']
+    lines = [
+        README_BEGIN,
+        f'One run of `python bench/graph.py` ({fig["machine_before"]}; load average after: '
+        f'{fig["load_after"]}), `bench/results/graph.json`:',
+        '',
+        '| lockstep, paper_scenario_1, 200 Hz, 20 s | composed (1 process) | 4 processes |',
+        '|---|---|---|',
+        f'| no monitor, steps/s (median of {len(fig["lockstep_composed_runs"])}) | '
+        f'{comp:.0f} | {proc:.0f} |',
+        f'| target | >= {TARGET_COMPOSED_STEPS_S:.0f}: {_met(comp >= TARGET_COMPOSED_STEPS_S)} | '
+        f'>= {TARGET_STEPS_S:.0f}: {_met(proc >= TARGET_STEPS_S)} |',
+        f'| `twsbr-launch` (monitor), steps/s | {launch_c:.0f} | {launch_p:.0f} |',
+        f'| no monitor / monitor (target <= {TARGET_MONITOR_RATIO}) | '
+        f'{fig["lockstep_composed_monitor_ratio"]:.2f}: '
+        f'{_met(fig["lockstep_composed_monitor_ratio"] <= TARGET_MONITOR_RATIO)} | '
+        f'{fig["lockstep_monitor_ratio"]:.2f}: '
+        f'{_met(fig["lockstep_monitor_ratio"] <= TARGET_MONITOR_RATIO)} |',
+        f'| CPU per step [us] | {sum(cpu["composed"].values()):.0f} | '
+        + ', '.join(f'{k} {v:.0f}' for k, v in proc_cpu.items())
+        + f' ({sum(proc_cpu.values()):.0f}) |',
+        '',
+        '| real time, `bench/realtime_upright.yaml` | Hz | s | samples | p50 [us] | p99 [us] '
+        '| max [us] | missed | target |',
+        '|---|---|---|---|---|---|---|---|---|',
+    ]
+    for row in fig['realtime']:
+        target = TARGET_P99_NS.get((row['composed'], row['rate_hz']))
+        if target is None:
+            verdict = '-'
+        else:
+            ok = (row['p99_us'] is not None and row['p99_us'] * 1000 < target
+                  and row['fell_at_s'] is None
+                  and (not row['composed'] or row['missed'] == 0))
+            verdict = f'p99 < {target / 1e6:g} ms' + (', 0 missed' if row['composed'] else '') \
+                + f': {_met(ok)}'
+        fell = f' (fell at {row["fell_at_s"]:.2f} s)' if row['fell_at_s'] is not None else ''
+
+        def us(v: object) -> str:
+            return '-' if v is None else f'{v:.0f}'
+
+        lines.append(f'| {row["label"]} | {row["rate_hz"]:.0f} | {row["seconds"]:.0f} | '
+                     f'{row["samples"]}{fell} | {us(row["p50_us"])} | {us(row["p99_us"])} | '
+                     f'{us(row["max_us"])} | {row["missed"]} | {verdict} |')
+    lines += ['', 'missed: samples whose measurement -> command latency exceeds 1 ms or that got '
+              'no command, plus the ticks the simulator fell behind wall time.', README_END]
+    return '\n'.join(lines)
+
+
+def write_readme(readme: Path, fig: dict[str, object]) -> None:
+    """Replace the :func:`markdown` block of ``readme`` with the one of ``fig``."""
+    text = readme.read_text(encoding='utf-8')
+    i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
+    readme.write_text(text[:i] + markdown(fig) + text[j:], encoding='utf-8')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or '').splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='lockstep only')
     parser.add_argument('--repeats', type=int, default=LOCKSTEP_REPEATS,
-                        help='lockstep runs without monitor (default: %(default)s)')
+                        help='lockstep runs without monitor, per mode (default: %(default)s)')
+    parser.add_argument('--with-single', action='store_true',
+                        help='also the four processes with the SingleThreadedExecutor')
+    parser.add_argument('--json', type=Path, metavar='FILE', help='write the figures to FILE')
+    parser.add_argument('--readme', type=Path, metavar='README',
+                        help="rewrite README's graph-bench block from --json FILE, no run")
     args = parser.parse_args(argv)
+    if args.readme is not None:
+        if args.json is None:
+            parser.error('--readme needs --json FILE (the figures of a run)')
+        write_readme(args.readme, json.loads(args.json.read_text()))
+        return 0
     from twsbr_common.executors import default_ros_env
 
     domain, lock_fd = reserve_domain_id()
@@ -378,45 +539,57 @@ def main(argv: list[str] | None = None) -> int:
     # The probe node of this process uses the same settings.
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain),
                       ROS_LOG_DIR=log_dir)
-    print(f'machine (before): {_machine()}')
+    machine_before = _machine()
+    print(f'machine (before): {machine_before}')
     print(f'ROS_DOMAIN_ID={domain}, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, '
           f'ROS_LOG_DIR={log_dir}', flush=True)
     t0 = time.monotonic()
     latencies: list[Latency] = []
+    runs: dict[str, list[Lockstep]] = {'composed': [], 'processes': []}
+    launcher = {}
     try:
-        runs = [lockstep(env) for _ in range(max(1, args.repeats))]
-        with tempfile.TemporaryDirectory(prefix='twsbr-bench-') as tmp:
-            launcher = lockstep_launcher(env, Path(tmp))
+        for _ in range(max(1, args.repeats)):  # interleaved: both modes see the same load
+            for mode in runs:
+                runs[mode].append(lockstep(env, composed=mode == 'composed'))
+        for mode in runs:
+            with tempfile.TemporaryDirectory(prefix='twsbr-bench-') as tmp:
+                launcher[mode] = lockstep_launcher(env, Path(tmp), composed=mode == 'composed')
         if not args.quick:
-            for label, executor, rate_hz, seconds in REALTIME_RUNS:
-                latencies.append(realtime(env, label, executor, rate_hz, seconds))
+            for label, executor, rate_hz, seconds, composed in (
+                    REALTIME_RUNS + (SINGLE_RUNS if args.with_single else ())):
+                latencies.append(realtime(env, label, executor, rate_hz, seconds, composed))
     finally:
         os.close(lock_fd)
     elapsed = time.monotonic() - t0
+    fig = figures(runs['composed'], runs['processes'], launcher, latencies)
+    fig['machine_before'] = machine_before
+    fig['load_after'] = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+    fig['bench_wall_s'] = round(elapsed)
 
-    rates = sorted(r.steps_s for r in runs)
-    median = statistics.median(rates)
-    best = max(runs, key=lambda r: r.steps_s)
-    met = 'MET' if median >= TARGET_STEPS_S else 'NOT MET'
-    n2, wall2, rate2, mon = launcher
     print()
-    print(f'lockstep, {SCENARIO}, {LOCKSTEP_RATE_HZ:g} Hz, {LOCKSTEP_S:g} s simulated '
-          f'({best.samples} steps); steps/s from the simulator\'s final log line')
+    print(f'lockstep, {SCENARIO}, {LOCKSTEP_RATE_HZ:g} Hz, {LOCKSTEP_S:g} s simulated; '
+          "steps/s from the simulator's final log line")
     print(f'  {"run":<38} {"steps/s":>8}  note')
-    print(f'  {"4 processes, no monitor":<38} {median:>8.0f}  median of {len(runs)} '
-          f'({", ".join(f"{r:.0f}" for r in rates)}); target >= {TARGET_STEPS_S:.0f}: {met}')
-    print(f'  {"twsbr-launch (monitor attached)":<38} {rate2:>8.0f}  {n2} steps in '
-          f'{wall2:.2f} s' + (f' (monitor: {mon:.0f})' if mon else '')
-          + f'; no-monitor median / monitor = {median / rate2:.2f}')
-    print(f'  CPU per step [us], best no-monitor run: {_cpu(best.cpu_us_per_step)}')
+    for mode, target in (('composed', TARGET_COMPOSED_STEPS_S), ('processes', TARGET_STEPS_S)):
+        rates = sorted(r.steps_s for r in runs[mode])
+        median = statistics.median(rates)
+        n2, wall2, rate2, mon = launcher[mode]
+        print(f'  {mode + ", no monitor":<38} {median:>8.0f}  median of {len(rates)} '
+              f'({", ".join(f"{r:.0f}" for r in rates)}); target >= {target:.0f}: '
+              f'{_met(median >= target).upper()}')
+        print(f'  {mode + ", twsbr-launch (monitor)":<38} {rate2:>8.0f}  {n2} steps in '
+              f'{wall2:.2f} s' + (f' (monitor: {mon:.0f})' if mon else '')
+              + f'; no monitor / monitor = {median / rate2:.2f} (target <= '
+              f'{TARGET_MONITOR_RATIO})')
+        best = max(runs[mode], key=lambda r: r.steps_s)
+        print(f'  {mode}: CPU per step [us], best no-monitor run: {_cpu(best.cpu_us_per_step)}')
     if latencies:
         print()
         print(f'realtime, {REALTIME_SCENARIO.name}: measured_positions -> control_effort '
               'latency [us], probe receipt times')
-        print(f'  {"executor":<8} {"Hz":>5} {"s":>3} {"samples":>7} {"p50":>6} {"p99":>6} '
-              f'{"max":>7} {">1ms":>6} {"late":>5} {"behind":>6} {"gap max":>7}  p99 < 1 ms')
+        print(f'  {"graph":<10} {"Hz":>5} {"s":>3} {"samples":>7} {"p50":>6} {"p99":>6} '
+              f'{"max":>7} {">1ms":>6} {"late":>5} {"behind":>6} {"gap max":>7}')
         for r in latencies:
-            ok = 'MET' if r.p99_ns < TARGET_P99_NS else 'NOT MET'
             notes = []
             if r.samples > r.commanded:
                 notes.append(f'{r.samples - r.commanded} without command')
@@ -424,23 +597,19 @@ def main(argv: list[str] | None = None) -> int:
                 notes.append(f'first {r.unmatched} left out: probe not yet matched')
             if r.fell_at is not None:
                 notes.append(f'robot fell at t = {r.fell_at:.2f} s')
-            print(f'  {r.label:<8} {r.rate_hz:>5.0f} {r.seconds:>3.0f} {r.samples:>7} '
+            print(f'  {r.label:<10} {r.rate_hz:>5.0f} {r.seconds:>3.0f} {r.samples:>7} '
                   f'{_us(r.p50_ns):>6} {_us(r.p99_ns):>6} {_us(r.max_ns):>7} '
                   f'{r.over_deadline:>6} {r.late_ticks:>5} {r.behind:>6} '
-                  f'{_us(r.gap_max_ns):>7}  {ok}' + (f' ({"; ".join(notes)})' if notes else ''))
-        by = {(r.label, r.rate_hz): r for r in latencies}
-        for rate_hz in sorted({r.rate_hz for r in latencies}, reverse=True):
-            ev, st = by.get(('events', rate_hz)), by.get(('single', rate_hz))
-            if ev and st and ev.commanded and st.commanded:
-                print(f'  {rate_hz:.0f} Hz, SingleThreaded / Events: p50 '
-                      f'{st.p50_ns / ev.p50_ns:.2f}x, p99 {st.p99_ns / ev.p99_ns:.2f}x, '
-                      f'CPU per sample {sum(st.cpu_us_per_sample.values()):.0f} / '
-                      f'{sum(ev.cpu_us_per_sample.values()):.0f} us')
+                  f'{_us(r.gap_max_ns):>7}' + (f'  ({"; ".join(notes)})' if notes else ''))
         print('  >1ms: latency over 1 ms or no command; late: tick more than one period '
               'later than due (gap > 2 T); behind: ticks the simulator fell behind wall time')
     print()
     print(f'machine (after): {_machine()}')
     print(f'bench wall time: {elapsed:.0f} s')
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(fig, indent=2) + '\n')
+        print(f'figures: {args.json}')
     return 0
 
 

@@ -8,9 +8,14 @@ explicit reset (a ``std_srvs/Trigger`` service in the nodes).
 from __future__ import annotations
 
 import math
+import sys
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import chain
+
+#: The largest finite float: the bound of an entry without a limit.
+_FLOAT_MAX = sys.float_info.max
 
 #: |value| beyond which a coordinate is absurd rather than merely bad: x [m], psi [rad]
 #: (upside down at most), delta [rad] (about 1600 turns).
@@ -57,6 +62,13 @@ class VectorCheck:
     accepted: int = 0
     _last_stamp: float | None = None
 
+    def __post_init__(self) -> None:
+        self._names = list(self.names)
+        # Per-entry |value| bounds of the one-pass test of _check: abs(v) <= bound is False for
+        # NaN and +-inf as for a value over its limit (no limit: the largest finite float).
+        bounds = [min(limit, _FLOAT_MAX) for limit in self.limits[: self.length]]
+        self._bounds = (*bounds, *(_FLOAT_MAX,) * (self.length - len(bounds)))
+
     def check(
         self,
         values: Sequence[float],
@@ -82,17 +94,22 @@ class VectorCheck:
         return result
 
     def _check(self, values, names, stamp, now, allow_repeat):  # noqa: ANN001, ANN202
-        if names is not None and self.names and list(names) != list(self.names):
+        # One pass of C-level iteration per message on the accepted path (the hot path of
+        # every node); the reason of a rejection is only worked out when there is one.
+        if names is not None and self._names and (
+            names if isinstance(names, list) else list(names)
+        ) != self._names:
             got = list(names[:8]) + (["..."] if len(names) > 8 else [])  # a flood: short text
-            raise RejectedInput("names", f"expected {list(self.names)}, got {got}")
+            raise RejectedInput("names", f"expected {self._names}, got {got}")
         if len(values) != self.length:
             raise RejectedInput("length", f"expected {self.length} values, got {len(values)}")
-        floats = tuple(float(v) for v in values)
-        if not all(math.isfinite(v) for v in floats):
-            raise RejectedInput("non_finite", f"{floats}")
-        for value, limit in zip(floats, self.limits, strict=False):
-            if abs(value) > limit:
-                raise RejectedInput("magnitude", f"|{value}| > {limit}")
+        floats = tuple(map(float, values))
+        if not all(map(float.__le__, map(abs, floats), self._bounds)):
+            if not all(map(math.isfinite, floats)):
+                raise RejectedInput("non_finite", f"{floats}")
+            for value, limit in zip(floats, self.limits, strict=False):
+                if abs(value) > limit:
+                    raise RejectedInput("magnitude", f"|{value}| > {limit}")
         if stamp is not None:
             if not math.isfinite(stamp):
                 raise RejectedInput("stamp", f"non-finite stamp {stamp}")
@@ -120,7 +137,7 @@ class VectorCheck:
         for i, (part, expected) in enumerate(zip(parts, layout, strict=True)):
             if len(part) != expected:
                 raise self.reject("length", f"array {i}: expected {expected}, got {len(part)}")
-        joined = [v for part in parts for v in part]
+        joined = list(chain.from_iterable(parts))
         return self.check(joined, names, stamp, now, allow_repeat=allow_repeat)
 
     def reject(self, reason: str, detail: str) -> RejectedInput:

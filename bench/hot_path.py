@@ -1,0 +1,111 @@
+"""Per-message costs of the graph's hot path, before and after a change, in one run.
+
+Run from the repository root::
+
+    .venv/bin/python bench/hot_path.py --before REV [--json FILE]
+
+times, in this tree and in the source tree of git revision ``REV`` (``git archive``, put first
+on ``PYTHONPATH``), the Python work a node does per message besides the middleware: the input
+validation of a ``JointState`` (:class:`twsbr_core.safety.VectorCheck`, three named positions;
+the controller's six-value ``check_parts``) and the node clock set from a stamp
+(:class:`twsbr_common.runtime.StampClock`). The two trees run alternately, ``ROUNDS`` times
+each, in subprocesses; the best of each is reported (us per call) with the ratio
+before / after. Other load on the machine inflates both alike; compare within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
+from io import BytesIO
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ROUNDS = 5
+#: Calls per timing.
+CALLS = 20000
+
+TIMING = r'''
+import json, math, sys, timeit
+from twsbr_core.safety import POSITION_LIMITS, RATE_LIMITS, VectorCheck
+names = ['x', 'psi', 'delta']
+check = VectorCheck(names, 3, POSITION_LIMITS, max_jump=5.0)
+values = [0.1, 0.02, 0.3]
+parts = VectorCheck(names, 6, POSITION_LIMITS + RATE_LIMITS, max_jump=5.0)
+state = ([0.1, 0.02, 0.3], [0.0, 0.1, 0.2])
+stamp = [0.0]
+def one():
+    stamp[0] += 0.005
+    check.check(values, names, stamp[0], allow_repeat=True)
+def six():
+    stamp[0] += 0.005
+    parts.check_parts(state, (3, 3), names, stamp[0], allow_repeat=True)
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from twsbr_common.runtime import StampClock
+ctx = Context(); rclpy.init(context=ctx)
+node = Node('hot_path', context=ctx, parameter_overrides=[Parameter('use_sim_time', value=True)])
+clock = StampClock(node)
+ns = [0]
+def tick():
+    ns[0] += 5_000_000
+    clock.set(ns[0])
+n = int(sys.argv[1])
+out = {name: min(timeit.repeat(fn, number=n, repeat=3)) / n * 1e6
+       for name, fn in (('check_3', one), ('check_parts_6', six), ('stamp_clock_set', tick))}
+node.destroy_node(); ctx.try_shutdown()
+print(json.dumps(out))
+'''
+
+
+def extract(rev: str, into: Path) -> Path:
+    """The ``src`` tree of ``rev`` under ``into``."""
+    data = subprocess.run(['git', '-C', str(ROOT), 'archive', rev, 'src'], check=True,
+                          capture_output=True).stdout
+    with tarfile.open(fileobj=BytesIO(data)) as tar:
+        tar.extractall(into, filter='data')
+    return into / 'src'
+
+
+def timings(src: Path) -> dict[str, float]:
+    """One timing subprocess with the packages of ``src`` first on the path."""
+    path = [str(p) for p in sorted(src.iterdir()) if p.is_dir()]
+    env = dict(os.environ, PYTHONPATH=':'.join(path), ROS_AUTOMATIC_DISCOVERY_RANGE='OFF')
+    proc = subprocess.run([sys.executable, '-c', TIMING, str(CALLS)], env=env,
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f'timing in {src} failed:\n{proc.stderr[-2000:]}')
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or '').splitlines()[0])
+    parser.add_argument('--before', required=True, help='git revision of the "before" tree')
+    parser.add_argument('--json', type=Path, metavar='FILE', help='write the figures to FILE')
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix='twsbr-hot-path-') as tmp:
+        trees = {'before': extract(args.before, Path(tmp)), 'after': ROOT / 'src'}
+        best: dict[str, dict[str, float]] = {'before': {}, 'after': {}}
+        for _ in range(ROUNDS):
+            for label, src in trees.items():
+                for name, us in timings(src).items():
+                    best[label][name] = min(us, best[label].get(name, us))
+    print(f'per call [us], best of {ROUNDS} alternating rounds; before = {args.before}')
+    print(f'  {"piece":<18} {"before":>8} {"after":>8} {"ratio":>6}')
+    for name in best['after']:
+        b, a = best['before'][name], best['after'][name]
+        print(f'  {name:<18} {b:>8.2f} {a:>8.2f} {b / a:>6.2f}')
+    if args.json is not None:
+        args.json.write_text(json.dumps({'before_rev': args.before, **best}, indent=2) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
