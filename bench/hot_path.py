@@ -11,6 +11,11 @@ the controller's six-value ``check_parts``) and the node clock set from a stamp
 (:class:`twsbr_common.runtime.StampClock`). The two trees run alternately, ``ROUNDS`` times
 each, in subprocesses; the best of each is reported (us per call) with the ratio
 before / after. Other load on the machine inflates both alike; compare within one run.
+
+``--graph``: also the composed graph of each tree (``twsbr-container``, lockstep,
+paper_scenario_1, 200 Hz, ``GRAPH_S`` simulated, no recorder), alternately ``ROUNDS`` times:
+steps/s from the simulator's final line, best of each. A graph benchmark: run it under
+``flock /tmp/twsbr-rt.lock`` with ``ROS_DOMAIN_ID`` and LOCALHOST discovery set.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tarfile
@@ -27,6 +33,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 ROUNDS = 5
+#: Simulated seconds of a ``--graph`` run.
+GRAPH_S = 20.0
+STEPS_RE = re.compile(r'(\d+) samples, t = [\d.]+ s, wall ([\d.]+) s')
 #: Calls per timing.
 CALLS = 20000
 
@@ -85,10 +94,27 @@ def timings(src: Path) -> dict[str, float]:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def graph_steps_per_s(src: Path) -> float:
+    """Lockstep steps/s of the composed graph of ``src`` (samples / wall of its simulator)."""
+    path = [str(p) for p in sorted(src.iterdir()) if p.is_dir()]
+    env = dict(os.environ, PYTHONPATH=':'.join(path), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    cmd = [sys.executable, '-m', 'twsbr_bringup.container', 'sim', 'observer', 'reference',
+           'controller', '--ros-args', '-p', 'use_sim_time:=true',
+           '-p', 'scenario:=paper_scenario_1', '-p', f'twsbr_sim:duration:={GRAPH_S}',
+           '-p', 'twsbr_sim:wait_for_monitor:=false', '-p', 'twsbr_sim:exit_at_end:=true']
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
+    m = STEPS_RE.search(proc.stderr)
+    if proc.returncode != 0 or m is None:
+        raise RuntimeError(f'composed graph of {src} failed:\n{proc.stderr[-2000:]}')
+    return int(m.group(1)) / float(m.group(2))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or '').splitlines()[0])
     parser.add_argument('--before', required=True, help='git revision of the "before" tree')
     parser.add_argument('--json', type=Path, metavar='FILE', help='write the figures to FILE')
+    parser.add_argument('--graph', action='store_true',
+                        help='also the lockstep steps/s of the composed graph of each tree')
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='twsbr-hot-path-') as tmp:
         trees = {'before': extract(args.before, Path(tmp)), 'after': ROOT / 'src'}
@@ -97,11 +123,20 @@ def main(argv: list[str] | None = None) -> int:
             for label, src in trees.items():
                 for name, us in timings(src).items():
                     best[label][name] = min(us, best[label].get(name, us))
+                if args.graph:
+                    rate = graph_steps_per_s(src)
+                    runs = best[label].setdefault('graph_runs', [])
+                    runs.append(round(rate, 1))
     print(f'per call [us], best of {ROUNDS} alternating rounds; before = {args.before}')
     print(f'  {"piece":<18} {"before":>8} {"after":>8} {"ratio":>6}')
-    for name in best['after']:
+    for name in (n for n in best['after'] if n != 'graph_runs'):
         b, a = best['before'][name], best['after'][name]
         print(f'  {name:<18} {b:>8.2f} {a:>8.2f} {b / a:>6.2f}')
+    if args.graph:
+        b, a = (max(best[k]['graph_runs']) for k in ('before', 'after'))
+        print(f'composed lockstep steps/s (best of {ROUNDS}): before {b:.0f} '
+              f'{best["before"]["graph_runs"]}, after {a:.0f} {best["after"]["graph_runs"]}, '
+              f'after / before {a / b:.2f}')
     if args.json is not None:
         args.json.write_text(json.dumps({'before_rev': args.before, **best}, indent=2) + '\n')
     return 0

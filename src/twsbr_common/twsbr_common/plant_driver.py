@@ -47,7 +47,7 @@ from . import topics
 from .driver_logic import BARRIER_GRACE_S, Do, DriverLogic, DriverRules, Phase, missing_text
 from .health import NodeHealth
 from .qos import CLOCK_QOS, DATA_QOS, LATCHED_QOS
-from .runtime import set_stamp, stamp_ns
+from .runtime import publish_if_heard, set_stamp, stamp_ns
 
 MODES = ('lockstep', 'realtime')
 #: Period [s] of the steady-clock watchdog (start-up barrier, priming, command timeout).
@@ -329,7 +329,7 @@ class PlantDriver(Node):
 
     def _publish_sample(self) -> None:
         if self.lockstep:
-            self._clock_pub.publish(self._clock_msg)
+            publish_if_heard(self._clock_pub, self._clock_msg)
         self.publish_measurement()
 
     def _advance(self, command: Command) -> None:
@@ -345,7 +345,7 @@ class PlantDriver(Node):
         self.k += 1
         self.measure_sample()
         self._publish_sample()
-        self._effort_pub.publish(msg)
+        publish_if_heard(self._effort_pub, msg)
 
     def _end_reached(self) -> bool:
         if self.fallen():

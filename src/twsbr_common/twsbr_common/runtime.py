@@ -35,6 +35,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time as RclpyTime
@@ -78,6 +79,15 @@ def stamp_ns(stamp: Time) -> int:
 def set_stamp(stamp: Time, ns: int) -> None:
     """Write integer nanoseconds ``ns`` into ``stamp`` in place."""
     stamp.sec, stamp.nanosec = split_ns(ns)
+
+
+def publish_if_heard(publisher: Publisher, msg: object) -> None:
+    """Publish ``msg`` unless ``publisher`` has no subscriber: for the volatile topics only
+    recorders read (``/clock``, ground truth), which then cost one count (about 2 us) instead
+    of a serialization and a write (12-18 us, bench/hot_path.py) on every step. A volatile
+    subscriber that joins later misses the earlier messages either way."""
+    if publisher.get_subscription_count():
+        publisher.publish(msg)
 
 
 def use_sim_time(node: Node) -> bool:

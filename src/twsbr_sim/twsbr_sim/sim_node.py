@@ -52,7 +52,7 @@ from twsbr_common.driver_logic import BARRIER_GRACE_S, Phase
 from twsbr_common.health import ERROR, OK, WARN, NodeHealth, TorqueClamp
 from twsbr_common.params import declare_parameters
 from twsbr_common.plant_driver import DriverSettings, PlantDriver
-from twsbr_common.runtime import DATA_QOS, StampClock, run_node, set_stamp
+from twsbr_common.runtime import DATA_QOS, StampClock, publish_if_heard, run_node, set_stamp
 from twsbr_core.loop import build_plant, fallen
 from twsbr_core.safety import EFFORT_LIMIT, RejectedInput, VectorCheck
 from twsbr_core.timebase import period_ns, sample_count
@@ -147,8 +147,8 @@ class SimNode(PlantDriver):
         # The measurement right after the clock: it starts the observer -> reference ->
         # controller chain, while the ground truth (for recorders only) goes out meanwhile.
         self._meas_pub.publish(self._meas_msg)
-        self._gt_pub.publish(self._gt_msg)
-        self._slope_pub.publish(self._slope_msg)
+        publish_if_heard(self._gt_pub, self._gt_msg)
+        publish_if_heard(self._slope_pub, self._slope_msg)
 
     def integrate(self, t: float, dt: float, command: tuple[float, float]) -> None:
         self.plant.advance(dt, *command)
