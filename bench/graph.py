@@ -456,9 +456,11 @@ def _met(ok: bool) -> str:
     return 'met' if ok else 'not met'
 
 
-def markdown(fig: dict[str, object]) -> str:
+def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
+             prof: dict[str, object] | None = None) -> str:
     """The README block (between :data:`README_BEGIN` and :data:`README_END`) of one run's
-    figures, as written by ``--json``."""
+    figures, as written by ``--json``; with ``hot`` (``bench/hot_path.py --json``) the hot
+    path before / after, with ``prof`` (``bench/profile_graph.py --json``) the profile."""
     cpu = fig['lockstep_cpu_us_per_step']
     proc_cpu = cpu['processes']
     comp, proc = fig['lockstep_composed_steps_per_s'], fig['lockstep_processes_steps_per_s']
@@ -508,15 +510,51 @@ def markdown(fig: dict[str, object]) -> str:
                      f'{row["samples"]}{fell} | {us(row["p50_us"])} | {us(row["p99_us"])} | '
                      f'{us(row["max_us"])} | {row["missed"]} | {verdict} |')
     lines += ['', 'missed: samples whose measurement -> command latency exceeds 1 ms or that got '
-              'no command, plus the ticks the simulator fell behind wall time.', README_END]
+              'no command, plus the ticks the simulator fell behind wall time.']
+    if hot is not None:
+        before, after = hot['before'], hot['after']
+        lines += ['', f'Hot path, `bench/hot_path.py --before {hot["before_rev"]} --graph` '
+                  '(`bench/results/hot_path.json`; both trees alternately in one run):', '',
+                  '| per message [us] | before | after | before / after |', '|---|---|---|---|']
+        for name in (n for n in after if n != 'graph_runs'):
+            lines.append(f'| `{name}` | {before[name]:.2f} | {after[name]:.2f} | '
+                         f'{before[name] / after[name]:.2f} |')
+        if 'graph_runs' in after:
+            b, a = max(before['graph_runs']), max(after['graph_runs'])
+            lines.append(f'| composed lockstep, steps/s (best of {len(after["graph_runs"])}) | '
+                         f'{b:.0f} | {a:.0f} | {b / a:.2f} |')
+    if prof is not None:
+        lines += ['', f'Profile of a composed lockstep step (`bench/profile_graph.py`, cProfile, '
+                  f'`bench/results/profile.json`): {prof["spin_us_per_step"]:.0f} us per step '
+                  'spinning under the profiler, of which:', '',
+                  '| group | us per step | share |', '|---|---|---|']
+        for name, g in prof['groups'].items():
+            lines.append(f'| {name} | {g["us_per_step"]:.0f} | {100 * g["share"]:.0f} % |')
+    lines.append(README_END)
     return '\n'.join(lines)
 
 
-def write_readme(readme: Path, fig: dict[str, object]) -> None:
-    """Replace the :func:`markdown` block of ``readme`` with the one of ``fig``."""
+#: The committed figures the README block is made of (``--readme``).
+RESULTS = Path(__file__).resolve().with_name('results')
+
+
+def results_markdown(results: Path = RESULTS) -> str:
+    """:func:`markdown` of the committed ``graph.json``, ``hot_path.json``, ``profile.json``."""
+    def load(name: str) -> dict[str, object] | None:
+        path = results / name
+        return json.loads(path.read_text()) if path.exists() else None
+
+    fig = load('graph.json')
+    if fig is None:
+        raise FileNotFoundError(results / 'graph.json')
+    return markdown(fig, load('hot_path.json'), load('profile.json'))
+
+
+def write_readme(readme: Path, block: str) -> None:
+    """Replace the :func:`markdown` block of ``readme`` with ``block``."""
     text = readme.read_text(encoding='utf-8')
     i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
-    readme.write_text(text[:i] + markdown(fig) + text[j:], encoding='utf-8')
+    readme.write_text(text[:i] + block + text[j:], encoding='utf-8')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -528,12 +566,11 @@ def main(argv: list[str] | None = None) -> int:
                         help='also the four processes with the SingleThreadedExecutor')
     parser.add_argument('--json', type=Path, metavar='FILE', help='write the figures to FILE')
     parser.add_argument('--readme', type=Path, metavar='README',
-                        help="rewrite README's graph-bench block from --json FILE, no run")
+                        help="rewrite README's graph-bench block from bench/results/*.json, "
+                             'no run')
     args = parser.parse_args(argv)
     if args.readme is not None:
-        if args.json is None:
-            parser.error('--readme needs --json FILE (the figures of a run)')
-        write_readme(args.readme, json.loads(args.json.read_text()))
+        write_readme(args.readme, results_markdown())
         return 0
     from twsbr_common.executors import default_ros_env
 
