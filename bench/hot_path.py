@@ -8,7 +8,9 @@ times, in this tree and in the source tree of git revision ``REV`` (``git archiv
 on ``PYTHONPATH``), the Python work a node does per message besides the middleware: the input
 validation of a ``JointState`` (:class:`twsbr_core.safety.VectorCheck`, three named positions;
 the controller's six-value ``check_parts``) and the node clock set from a stamp
-(:class:`twsbr_common.runtime.StampClock`). The two trees run alternately, ``ROUNDS`` times
+(:class:`twsbr_common.runtime.StampClock`) and a ground-truth ``JointState`` published with no
+subscriber (:func:`twsbr_common.runtime.publish_if_heard`, a plain publish before it existed).
+The two trees run alternately, ``ROUNDS`` times
 each, in subprocesses; the best of each is reported (us per call) with the ratio
 before / after. Other load on the machine inflates both alike; compare within one run.
 
@@ -66,9 +68,20 @@ ns = [0]
 def tick():
     ns[0] += 5_000_000
     clock.set(ns[0])
+from sensor_msgs.msg import JointState
+from twsbr_common import runtime
+from twsbr_common.qos import DATA_QOS
+gt_pub = node.create_publisher(JointState, 'hot_path_ground_truth', DATA_QOS)
+gt = JointState(name=names, position=values, velocity=values)
+# The simulator's ground-truth publish with nobody subscribed: unconditional before
+# runtime.publish_if_heard existed.
+heard = getattr(runtime, 'publish_if_heard', lambda pub, msg: pub.publish(msg))
+def ground_truth():
+    heard(gt_pub, gt)
 n = int(sys.argv[1])
 out = {name: min(timeit.repeat(fn, number=n, repeat=3)) / n * 1e6
-       for name, fn in (('check_3', one), ('check_parts_6', six), ('stamp_clock_set', tick))}
+       for name, fn in (('check_3', one), ('check_parts_6', six), ('stamp_clock_set', tick),
+                        ('ground_truth_unheard', ground_truth))}
 node.destroy_node(); ctx.try_shutdown()
 print(json.dumps(out))
 '''
