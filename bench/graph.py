@@ -545,8 +545,9 @@ def results_markdown(results: Path = RESULTS) -> str:
         return json.loads(path.read_text()) if path.exists() else None
 
     fig = load('graph.json')
-    if fig is None:
-        raise FileNotFoundError(results / 'graph.json')
+    if fig is None:  # no run committed yet: say so rather than show numbers of another tree
+        return '\n'.join([README_BEGIN, 'No run of this tree committed yet '
+                          '(`bench/results/graph.json`).', README_END])
     return markdown(fig, load('hot_path.json'), load('profile.json'))
 
 
