@@ -461,6 +461,8 @@ def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
     """The README block (between :data:`README_BEGIN` and :data:`README_END`) of one run's
     figures, as written by ``--json``; with ``hot`` (``bench/hot_path.py --json``) the hot
     path before / after, with ``prof`` (``bench/profile_graph.py --json``) the profile."""
+    if not fig:
+        return _hot_and_profile([README_BEGIN], hot, prof)
     cpu = fig['lockstep_cpu_us_per_step']
     proc_cpu = cpu['processes']
     comp, proc = fig['lockstep_composed_steps_per_s'], fig['lockstep_processes_steps_per_s']
@@ -511,22 +513,32 @@ def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
                      f'{us(row["max_us"])} | {row["missed"]} | {verdict} |')
     lines += ['', 'missed: samples whose measurement -> command latency exceeds 1 ms or that got '
               'no command, plus the ticks the simulator fell behind wall time.']
+    return _hot_and_profile(lines, hot, prof)
+
+
+def _hot_and_profile(lines: list[str], hot: dict[str, object] | None,
+                     prof: dict[str, object] | None) -> str:
+    """:func:`markdown`'s hot-path and profile tables after ``lines``, and the end marker."""
     if hot is not None:
         before, after = hot['before'], hot['after']
-        lines += ['', f'Hot path, `bench/hot_path.py --before {hot["before_rev"]} --graph` '
-                  '(`bench/results/hot_path.json`; both trees alternately in one run):', '',
+        graph = ' --graph' if 'graph_runs' in after else ''
+        lines += ['', f'Hot path, `bench/hot_path.py --before {hot["before_rev"]}{graph}` '
+                  '(`bench/results/hot_path.json`; both trees alternately in one run, best of '
+                  f'{hot.get("rounds", "their")} rounds, load average {hot.get("load_average")}):',
+                  '',
                   '| per message [us] | before | after | before / after |', '|---|---|---|---|']
         for name in (n for n in after if n != 'graph_runs'):
             lines.append(f'| `{name}` | {before[name]:.2f} | {after[name]:.2f} | '
                          f'{before[name] / after[name]:.2f} |')
         if 'graph_runs' in after:
             b, a = max(before['graph_runs']), max(after['graph_runs'])
-            lines.append(f'| composed lockstep, steps/s (best of {len(after["graph_runs"])}) | '
-                         f'{b:.0f} | {a:.0f} | {b / a:.2f} |')
+            lines.append(f'| composed lockstep, steps/s (best of {len(after["graph_runs"])}; '
+                         f'last column after / before) | {b:.0f} | {a:.0f} | {a / b:.2f} |')
     if prof is not None:
         lines += ['', f'Profile of a composed lockstep step (`bench/profile_graph.py`, cProfile, '
-                  f'`bench/results/profile.json`): {prof["spin_us_per_step"]:.0f} us per step '
-                  'spinning under the profiler, of which:', '',
+                  f'`bench/results/profile.json`, load average {prof["load_average"]}): '
+                  f'{prof["spin_us_per_step"]:.0f} us per step spinning under the profiler, '
+                  'of which:', '',
                   '| group | us per step | share |', '|---|---|---|']
         for name, g in prof['groups'].items():
             lines.append(f'| {name} | {g["us_per_step"]:.0f} | {100 * g["share"]:.0f} % |')
@@ -546,8 +558,9 @@ def results_markdown(results: Path = RESULTS) -> str:
 
     fig = load('graph.json')
     if fig is None:  # no run committed yet: say so rather than show numbers of another tree
-        return '\n'.join([README_BEGIN, 'No run of this tree committed yet '
-                          '(`bench/results/graph.json`).', README_END])
+        block = markdown({}, load('hot_path.json'), load('profile.json'))
+        return block.replace(README_BEGIN, README_BEGIN + '\nNo run of `bench/graph.py` on this '
+                             'tree committed yet (`bench/results/graph.json`).', 1)
     return markdown(fig, load('hot_path.json'), load('profile.json'))
 
 

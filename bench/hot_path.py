@@ -151,7 +151,9 @@ def main(argv: list[str] | None = None) -> int:
               f'{best["before"]["graph_runs"]}, after {a:.0f} {best["after"]["graph_runs"]}, '
               f'after / before {a / b:.2f}')
     if args.json is not None:
-        args.json.write_text(json.dumps({'before_rev': args.before, **best}, indent=2) + '\n')
+        load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+        args.json.write_text(json.dumps({'before_rev': args.before, 'rounds': ROUNDS,
+                                         'load_average': load, **best}, indent=2) + '\n')
     return 0
 
 

@@ -80,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     stats, spin = profile()
     result = {'steps': STEPS, 'spin_us_per_step': round(1e6 * spin / STEPS, 1),
-              'groups': groups(stats, spin)}
+              'groups': groups(stats, spin),
+              'load_average': ', '.join(f'{v:.2f}' for v in os.getloadavg())}
     print(f'composed lockstep under cProfile: {1e6 * spin / STEPS:.0f} us per step spinning',
           file=sys.stderr)
     for name, g in result['groups'].items():
