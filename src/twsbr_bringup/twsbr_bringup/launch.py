@@ -21,7 +21,8 @@ to stderr. SIGINT / SIGTERM to the launcher are forwarded.
 (:func:`twsbr_bringup.container.compose`, as ``twsbr-container`` does), in the monitor's
 context and executor (one EventsExecutor), with the same parameters. The monitor's callbacks
 then run in the order the messages arrived, between the graph's, so it cannot fall behind and
-lose samples however fast the graph runs; a ``--record`` recorder stays a process of its own.
+lose samples however fast the graph runs; with ``--record`` the bag recorder joins them
+(:class:`twsbr_bringup.container.BagRecorder`) for the same reason.
 
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
 a node died or exited early, 2 on a bad configuration, 130 / 143 when interrupted.
@@ -283,8 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_plant_flag(parser, choices=('mujoco',))
     parser.add_argument('--composed', action='store_true',
-                        help='run the four nodes in one process with one executor '
-                             '(twsbr-container) instead of four processes')
+                        help="run the four nodes in the launcher's process, one executor "
+                             'with the monitor (and the --record recorder), instead of four '
+                             'processes')
     parser.add_argument('--record', action='store_true',
                         help='also record a rosbag2 bag (MCAP) into OUT/bag with twsbr-record')
     parser.add_argument('--no-figures', action='store_true', help='skip DIR/figures/*.png')
