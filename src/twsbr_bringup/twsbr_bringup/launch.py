@@ -21,6 +21,13 @@ says how many. With ``--record`` a ``twsbr-record`` process writes ``DIR/bag``; 
 bag is compared with the monitor, topic by topic and stamp by stamp, and a bag that lacks
 samples the monitor has fails the run with one line naming the topics and counts.
 
+``--composed`` runs the four nodes in the launcher's own process instead
+(:func:`twsbr_bringup.container.compose`, as ``twsbr-container`` does), in the monitor's
+context and executor (one EventsExecutor), with the same parameters. The monitor's callbacks
+then run in the order the messages arrived, between the graph's, so it cannot fall behind and
+lose samples however fast the graph runs; with ``--record`` the bag recorder joins them
+(:class:`twsbr_bringup.container.BagRecorder`) for the same reason.
+
 Exit status: 0 on a completed run (a fall is a completed run: see ``metrics.json``), 1 when
 a node died or exited early, or the recorder lost messages, 2 on a bad configuration,
 130 / 143 when interrupted.
@@ -54,11 +61,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
+from twsbr_bringup.container import GRAPH, BagRecorder, compose
 from twsbr_common import topics
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
 from twsbr_common.params import node_parameters, process_commands
 from twsbr_common.qos import RECORDING_QOS
-from twsbr_common.runtime import LATCHED_QOS, spin_until, stamp_ns
+from twsbr_common.runtime import (
+    CONFIG_ERRORS,
+    LATCHED_QOS,
+    one_line,
+    spin_until,
+    stamp_ns,
+)
 from twsbr_core.loop import COLUMNS
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario
@@ -295,6 +309,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG, description='Run the twsbr ROS 2 graph on a scenario and record it.'
     )
     add_plant_flag(parser, choices=('mujoco',))
+    parser.add_argument('--composed', action='store_true',
+                        help="run the four nodes in the launcher's process, one executor "
+                             'with the monitor (and the --record recorder), instead of four '
+                             'processes')
     parser.add_argument('--record', action='store_true',
                         help='also record a rosbag2 bag (MCAP) into OUT/bag with twsbr-record')
     parser.add_argument('--no-figures', action='store_true', help='skip DIR/figures/*.png')
@@ -326,7 +344,10 @@ def _model_plant(plant: str | None) -> str | None:
 
 
 def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
-    """Node processes of the chosen plant: the model simulator, or MuJoCo + adapter."""
+    """Node processes of the chosen plant: the model simulator (four processes, or with
+    ``--composed``: none, they run in the launcher), or MuJoCo + adapter."""
+    if getattr(args, 'composed', False):
+        return {}  # in the launcher's process: see main()
     if args.plant == 'mujoco':
         from twsbr_mujoco.graph import graph_commands as mujoco_commands  # optional package
 
@@ -386,6 +407,14 @@ def bag_disagreement(bag: Path, monitor: Monitor) -> str | None:
             + ', '.join(str(s) for s in short))
 
 
+def _sim_status(procs: dict[str, subprocess.Popen[bytes]], composed: list[Node]) -> int | None:
+    """The simulator's exit status (process, or composed node's ``done``), None while it runs."""
+    if composed:
+        done: Future = composed[0].done
+        return int(done.result()) if done.done() else None
+    return procs['sim'].poll()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``twsbr-launch``; returns the exit status."""
     args = parse_command_line(build_parser(), argv, PROG)
@@ -393,6 +422,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args
     if args.out is None:
         return report_error('--out DIR is required', PROG)
+    if args.composed and args.plant == 'mujoco':
+        return report_error('--composed composes the model simulator: not with --plant mujoco',
+                            PROG)
     if args.plant == 'mujoco' and importlib.util.find_spec('twsbr_mujoco') is None:
         return report_error('--plant mujoco needs the twsbr_mujoco package', PROG)
     if args.record and importlib.util.find_spec('twsbr_tools') is None:
@@ -418,6 +450,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     monitor = Monitor(context, wait_for_bag=args.record)
     executor = make_executor(context)
     executor.add_node(monitor)
+    composed: list[Node] = []
+    bag: BagRecorder | None = None
+    if args.composed:
+        try:
+            composed = compose(context, GRAPH, values)
+        except CONFIG_ERRORS as exc:
+            monitor.destroy_node()
+            context.try_shutdown()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+            return report_error(one_line(exc), PROG)
+        for node in composed:
+            executor.add_node(node)
+        if args.record:
+            bag = BagRecorder(context, out / 'bag', BAG_READY, values['mode'] == 'lockstep')
+            executor.add_node(bag.node)
     stopped = Future()
     spinner = threading.Thread(
         target=spin_until, args=(executor, stopped, context), name='twsbr-monitor',
@@ -430,7 +478,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     wall_start = time.monotonic()
     recorder: dict[str, subprocess.Popen[bytes]] = {}
     try:
-        if args.record:
+        if args.record and bag is None:
             recorder['record'] = subprocess.Popen(
                 record_command(out, values['mode'] == 'lockstep'), env=env, start_new_session=True
             )
@@ -443,7 +491,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'twsbr-launch: signal {stop.signum}; stopping', file=sys.stderr)
                 status = 128 + stop.signum
                 break
-            sim_code = procs['sim'].poll()
+            sim_code = _sim_status(procs, composed)
             if sim_code is not None:
                 if sim_code != 0:
                     print(f'twsbr-launch: sim exited with status {sim_code}', file=sys.stderr)
@@ -471,6 +519,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         _stop_children(recorder, RECORDER_STOP_TIMEOUT_S)
         stopped.set_result(None)
         spinner.join(timeout=5.0)
+        lost = bag.close() if bag is not None else None
+        if lost is not None:
+            print(f'twsbr-launch: {lost}', file=sys.stderr)
+            status = status or EXIT_NODE_FAILED
+        for node in composed:
+            node.destroy_node()
         context.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)

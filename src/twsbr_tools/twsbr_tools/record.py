@@ -164,9 +164,13 @@ class Recorder(Node):
         ready_topic: str | None = None,
         check_stamps: bool = False,
         best_effort: bool = False,
+        message_info: bool = True,
     ) -> None:
         super().__init__('twsbr_record', context=context, start_parameter_services=False)
         self._best_effort = best_effort
+        #: False: callbacks without rclpy's message info, for rclpy's EventsExecutor, which
+        #: fails on them (rclpy 7.1); no sequence-number gaps nor receive/source stamps then.
+        self._message_info = message_info
         if use_sim_time:
             self.set_parameters([Parameter('use_sim_time', value=True)])
         self._writer = writer
@@ -286,6 +290,12 @@ class Recorder(Node):
         sequence = stats.sequence
         audit = self.audit if self.audit is not None and topic in self.audit.stamps else None
 
+        if not self._message_info:
+            sequence.enabled = False
+
+            def without_info(data: bytes) -> None:
+                on_message(data, {})
+
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             stamp = self._now_ns()
             stats.received += 1
@@ -316,7 +326,7 @@ class Recorder(Node):
             if self._ready_missing:
                 self._mark_seen(topic)
 
-        return on_message
+        return on_message if self._message_info else without_info
 
     def _mark_seen(self, topic: str) -> None:
         self._ready_missing.discard(topic)
