@@ -15,6 +15,10 @@ Run from the repository root::
    from ``Popen`` to its first ``wheel_effort_commands`` is what a restarted controller costs
    the robot (its wheels get no command meanwhile; the simulator zeroes them after 0.2 s).
 
+Both are measured twice in one run: ``cold`` with an empty design cache (each process designs
+the law and imports scipy.signal: the start-up before ``twsbr_controller.design_cache``) and
+``warm`` with the cache a previous start wrote (a restart).
+
 Every ROS process uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and ``ROS_DOMAIN_ID`` from
 the environment (default 120). Real time on a shared machine: hold ``/tmp/twsbr-rt.lock``.
 """
@@ -27,6 +31,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -133,16 +138,25 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--runs", type=int, default=5, help="runs of each (%(default)s)")
     args = parser.parse_args(argv)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env.setdefault("ROS_DOMAIN_ID", "120")
+    base = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    base.setdefault("ROS_DOMAIN_ID", "120")
     print(f"load average {os.getloadavg()[0]:.2f} (before); {args.runs} runs")
-    rows = [phases(env) for _ in range(args.runs)]
-    for key in ("import", "construct", "first_sample"):
-        values = [r[key] for r in rows]
-        print(f"{key:>13}: median {statistics.median(values):.3f} s, max {max(values):.3f} s")
-    delays = in_graph(env, args.runs)
-    print(f"first command after Popen: median {statistics.median(delays):.3f} s, "
-          f"max {max(delays):.3f} s ({', '.join(f'{d:.2f}' for d in delays)})")
+    with tempfile.TemporaryDirectory() as warm_dir:
+        for label in ("cold", "warm"):
+            env = dict(base)
+            if label == "cold":  # a cache that can be neither read nor written
+                env["TWSBR_CACHE_DIR"] = os.path.join(os.devnull, "twsbr")
+            else:
+                env["TWSBR_CACHE_DIR"] = warm_dir
+                phases(env)  # writes the cache
+            rows = [phases(env) for _ in range(args.runs)]
+            for key in ("import", "construct", "first_sample"):
+                values = [r[key] for r in rows]
+                print(f"{label} {key:>13}: median {statistics.median(values):.3f} s, "
+                      f"max {max(values):.3f} s")
+            delays = in_graph(env, args.runs)
+            print(f"{label} first command after Popen: median {statistics.median(delays):.3f} s,"
+                  f" max {max(delays):.3f} s ({', '.join(f'{d:.2f}' for d in delays)})")
     print(f"load average {os.getloadavg()[0]:.2f} (after)")
     return 0
 
