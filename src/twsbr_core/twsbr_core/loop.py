@@ -85,7 +85,7 @@ from .timebase import NS_PER_S, period_ns, sample_count, time_from_ns
 
 #: Laws :func:`compiled_step` runs (kernels); the others (``mpc``: a QP solver called from
 #: Python) run on the classes only (:class:`ClosedLoop`).
-COMPILED_LAWS = ("coupled", "paper", "lqr")
+COMPILED_LAWS = ("robust", "coupled", "paper", "lqr")
 
 #: Columns of the time series, in order. Units: SI (m, rad, m/s, rad/s, N m).
 COLUMNS = (
