@@ -4,6 +4,7 @@ dominance on the quick grid, the CLI's outputs and the README block."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -14,7 +15,9 @@ from twsbr_testing.paths import README
 
 @pytest.fixture(scope="module")
 def quick() -> dict[str, list[envelope.Outcome]]:
-    """Every law on the quick grid (120 cells each; a few seconds per law)."""
+    """Every law on the whole quick grid (120 cells each): a few seconds per compiled law; the
+    MPC (on the classes, one process per core) about a minute of CPU, most cells ending early
+    in a fall. The whole grid, not a subset: the README's quick rows are checked for it too."""
     cells = envelope.grid_cells("quick")
     return {law: envelope.run_envelope(law, cells) for law in envelope.LAWS}
 
@@ -51,13 +54,46 @@ def test_the_success_rule_is_no_fall_and_the_x_bound_after_settling():
     assert fallen.fell and not fallen.success and fallen.x_max_abs_error_m is None
 
 
-def test_the_default_law_succeeds_wherever_lqr_does_on_the_quick_grid(quick):
+def test_the_default_law_succeeds_wherever_lqr_or_mpc_does_on_the_quick_grid(quick):
     """Issue 11 item 4's floor, cell by cell, and its aim (every cell) on the quick grid."""
-    robust, lqr = quick["robust"], quick["lqr"]
-    assert envelope.dominance_failures(robust, [lqr]) == []
+    robust, lqr, mpc = quick["robust"], quick["lqr"], quick["mpc"]
+    for baseline in (lqr, mpc):
+        assert [o.cell for o in baseline] == [o.cell for o in robust]
+        for mine, theirs in zip(robust, baseline):
+            assert mine.success or not theirs.success, mine.cell
+    assert envelope.dominance_failures(robust, [lqr, mpc]) == []
     assert sum(o.success for o in robust) == len(robust)
-    assert sum(o.success for o in lqr) < len(lqr)  # the grid is hard for the baseline
+    for baseline in (lqr, mpc):  # the grid is hard for both baselines
+        assert 0 < sum(o.success for o in baseline) < len(baseline)
     assert sum(o.fell for o in quick["coupled"]) > 0  # and the old default falls in it
+
+
+def test_the_mpc_runs_on_the_classes_cell_by_cell_in_order(quick, monkeypatch):
+    """In one process and 2 cells per run_scenarios call, the same verdicts as the fixture's
+    (one worker process per core, 128 cells per call)."""
+    assert "mpc" not in envelope.COMPILED_LAWS  # else this tests the batch engine
+    picked = [0, 41, 100, 101, 119]
+    monkeypatch.setattr(envelope, "CLASS_CHUNK", 2)
+    cells = [envelope.grid_cells("quick")[i] for i in picked]
+    assert envelope.run_envelope("mpc", cells, processes=1) == [quick["mpc"][i] for i in picked]
+
+
+def test_the_table_counts_cells_below_either_baseline():
+    def outcome(i: int, ok: bool) -> envelope.Outcome:
+        return envelope.Outcome(
+            envelope.Cell(0.1 * i, 10.0, 0.0, 1.0, 0.0, 0), not ok, 0.01 if ok else None
+        )
+
+    lqr = [outcome(0, True), outcome(1, False), outcome(2, False)]
+    mpc = [outcome(0, False), outcome(1, True), outcome(2, False)]
+    robust = [outcome(0, False), outcome(1, False), outcome(2, False)]
+    lines = envelope.table_lines({"robust": robust, "lqr": lqr, "mpc": mpc})
+    assert lines[0].endswith("| fails where LQR or MPC succeeds |")
+    assert lines[2].endswith("| 0/3 (0 %) | 3 | 0 | 2 |")
+    assert lines[3].endswith("| 1 |") and lines[4].endswith("| 1 |")
+    only_lqr = envelope.table_lines({"robust": robust, "lqr": lqr})
+    assert only_lqr[0].endswith("| fails where LQR succeeds |")
+    assert only_lqr[2].endswith("| 1 |")
 
 
 def test_the_readme_block_shows_the_quick_grid_as_computed_today(quick):
@@ -69,7 +105,26 @@ def test_the_readme_block_shows_the_quick_grid_as_computed_today(quick):
     assert envelope.grid_description("full") in full
     for law in envelope.LAWS:
         assert f"| {envelope.LAW_TITLES[law]} | " in full
+    assert "| fails where LQR or MPC succeeds |" in full
     assert envelope.render({}).splitlines()[-3] in block  # the notes
+    assert "![envelope_mpc.png](docs/figures/envelope_mpc.png)" in block
+    assert (README.parent / "docs/figures/envelope_mpc.png").stat().st_size > 0
+
+
+def test_the_readme_says_each_full_grid_s_measured_wall_time():
+    text = README.read_text(encoding="utf-8")
+    block = text[text.index(envelope.BEGIN) : text.index(envelope.END)]
+    header = envelope.timing_lines({})
+    assert "\n".join(header) in block
+    rows = block[block.index(header[-1]) :].split("\n\n")[0].splitlines()[1:]
+    assert [row.split(" | ")[0] for row in rows] == [
+        f"| {envelope.LAW_TITLES[law]}" for law in envelope.LAWS
+    ]
+    for law, row in zip(envelope.LAWS, rows):
+        engine, wall, load = row.split(" | ")[1:4]
+        assert engine == "batch (compiled)" if law != "mpc" else engine.startswith("classes, ")
+        assert re.fullmatch(r"\d+ s \(\d+\.\d min\)", wall)
+        assert float(load.rstrip(" |")) >= 0
 
 
 def test_the_cli_writes_summary_and_heatmap(tmp_path, capsys):
@@ -130,3 +185,71 @@ def test_the_cli_checks_the_expected_delay(capsys):
     with pytest.raises(SystemExit) as exc:
         envelope.main(["--expected-delay", "-1", "--out", "unused"])
     assert exc.value.code == 2 and "control.expected_delay" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def paper_quick(tmp_path_factory) -> dict:
+    """``--out`` of the paper law on the quick grid (seconds), as summary.json holds it."""
+    out = tmp_path_factory.mktemp("paper") / "env"
+    argv = ["--law", "paper", "--grid", "quick", "--out", str(out), "--no-figures"]
+    assert envelope.main(argv) == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_a_stored_summary_reads_back_as_its_outcomes(paper_quick, tmp_path):
+    path = tmp_path / "paper_quick.json"
+    path.write_text(json.dumps(paper_quick))
+    outcomes, facts = envelope.load_summary(path, "paper", "quick")
+    assert outcomes == envelope.run_envelope("paper", envelope.grid_cells("quick"))
+    assert facts["wall_time_s"] == paper_quick["wall_time_s"] > 0
+    assert facts["processes"] is None and facts["load_average"] >= 0
+    stored = envelope.load_results(tmp_path)
+    assert list(stored) == [("paper", "quick")] and stored["paper", "quick"][0] == outcomes
+
+
+def _swap_first_two(data: dict) -> None:
+    data["cells"][0], data["cells"][1] = data["cells"][1], data["cells"][0]
+
+
+@pytest.mark.parametrize(
+    ("tamper", "message"),
+    [
+        (lambda d: d.update(grid="full"), "grid is 'full', expected 'quick'"),
+        (lambda d: d.update(law="lqr"), "law is 'lqr', expected 'paper'"),
+        (lambda d: d["cells"].pop(), "119 cells, the quick grid has 120"),
+        (_swap_first_two, "cell 0 is {"),
+        (lambda d: d["cells"][3].update(psi0_rad=0.25), "cell 3 is {"),
+        (lambda d: d["cells"][5].update(success=True), "cell 5: success True contradicts"),
+        (lambda d: d["cells"][7].update(fell=False), "cell 7: fell False with x_max"),
+        (lambda d: d.update(success_count=3), "success_count 3 is not"),
+        (lambda d: d.update(wall_time_s=None), "wall_time_s None is not"),
+    ],
+)
+def test_a_bad_results_file_is_a_one_line_error(paper_quick, tmp_path, capsys, tamper, message):
+    data = json.loads(json.dumps(paper_quick))
+    tamper(data)
+    (tmp_path / "paper_quick.json").write_text(json.dumps(data))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{envelope.BEGIN}\n{envelope.END}\n")
+    argv = ["--readme", str(readme), "--results", str(tmp_path)]
+    assert envelope.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("twsbr-envelope: error: ")
+    assert f"paper_quick.json: {message}" in err
+    assert readme.read_text() == f"{envelope.BEGIN}\n{envelope.END}\n"  # nothing ran
+
+
+def test_results_must_be_a_directory_of_summaries(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    assert envelope.main(["--readme", str(readme), "--results", str(tmp_path / "no")]) == 2
+    assert "not a directory" in capsys.readouterr().err
+    (tmp_path / "paper_quick.json").write_text("{not json")
+    assert envelope.main(["--readme", str(readme), "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "paper_quick.json: not a readable summary.json" in err
+    (tmp_path / "paper_quick.json").unlink()
+    assert envelope.main(["--readme", str(readme), "--results", str(tmp_path)]) == 2
+    assert "holds no <law>_<grid>.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        envelope.main(["--out", str(tmp_path / "o"), "--results", str(tmp_path)])
+    assert exc.value.code == 2 and "--results needs --readme" in capsys.readouterr().err

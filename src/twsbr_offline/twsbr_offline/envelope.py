@@ -1,12 +1,17 @@
 """The robustness envelope (issue 11): a fixed grid of real-robot conditions, any law.
 
-``twsbr-envelope --law robust|coupled|lqr|paper [--grid quick|full] --out DIR`` runs every cell
-of the grid on the batch engine (:func:`twsbr_offline.batch.simulate_batch`, the loop the ROS
-nodes run) and writes, all or nothing, ``DIR/summary.json`` (``law``, ``grid``, ``cells``: each
-cell's coordinates, ``success``, ``fell``, ``x_max_abs_error_m``; ``success_count``,
-``cell_count``) and ``DIR/heatmap.png`` (successes per initial lean x torque limit, one panel
-per delay). ``--readme README.md`` runs every law and rewrites the block between
-``<!-- envelope:begin -->`` and ``<!-- envelope:end -->``.
+``twsbr-envelope --law robust|coupled|lqr|mpc|paper [--grid quick|full] --out DIR`` runs every
+cell of the grid on the batch engine (:func:`twsbr_offline.batch.simulate_batch`, the loop the
+ROS nodes run; ``mpc``, which calls a QP solver from Python, on the classes in one worker process
+per core, :func:`twsbr_offline.simulation.run_scenarios`) and writes, all or nothing,
+``DIR/summary.json`` (``law``, ``grid``, ``cells``: each cell's coordinates, ``success``,
+``fell``, ``x_max_abs_error_m``; ``success_count``, ``cell_count``; ``wall_time_s``,
+``processes``, ``load_average``: how the run went) and ``DIR/heatmap.png`` (successes per
+initial lean x torque limit, one panel per delay). ``--readme README.md`` runs every law on
+both grids and rewrites the block between ``<!-- envelope:begin -->`` and
+``<!-- envelope:end -->``; with ``--results DIR`` it takes a law's grid from
+``DIR/<law>_<grid>.json`` (such a summary.json, checked: law, grid, every cell's coordinates
+in order) instead of running it: the MPC's full grid takes tens of minutes.
 
 A cell (:class:`Cell`, :func:`cell_scenario`): the robot starts at rest leaning psi0 [rad]
 (x = 0, all rates 0) and holds x_r = 0, delta_r = 0 for :data:`DURATION` s at 200 Hz (plant
@@ -28,6 +33,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
+import os
 import sys
 import time as wallclock
 import zlib
@@ -40,6 +46,7 @@ import numpy as np
 from twsbr_core.control import ControllerConfig
 from twsbr_core.devices import ActuatorConfig, SensorConfig
 from twsbr_core.kernels import FALL_PITCH
+from twsbr_core.loop import COMPILED_LAWS
 from twsbr_core.models import make_model
 from twsbr_core.plant import SlopeChange, SlopeProfile
 from twsbr_core.scenario import Scenario
@@ -47,7 +54,7 @@ from twsbr_core.scenario import Scenario
 from . import physical_limit
 from .batch import simulate_batch
 from .paper_check import replace_section
-from .simulation import SimulationResult
+from .simulation import SimulationResult, run_scenarios
 
 BEGIN, END = "<!-- envelope:begin -->", "<!-- envelope:end -->"
 
@@ -86,14 +93,18 @@ GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
         "noise": (1,),
     },
 }
-#: The laws the envelope runs (the batch engine's), and their titles in the README.
-LAWS = ("robust", "coupled", "lqr", "paper")
+#: The laws the envelope runs, and their titles in the README.
+LAWS = ("robust", "coupled", "lqr", "mpc", "paper")
 LAW_TITLES = {
     "robust": "robust coupled SMC + observer (7) (default)",
     "coupled": "coupled SMC + observer (7)",
     "lqr": "LQR + Luenberger observer (baseline)",
+    "mpc": "constrained MPC + Luenberger observer (baseline)",
     "paper": "paper law (21)+(45) + observer (7)",
 }
+
+#: Cells per call of run_scenarios for a law that runs on the classes (bounds the memory).
+CLASS_CHUNK = 128
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,15 +185,38 @@ def judge(cell: Cell, result: SimulationResult) -> Outcome:
 
 
 def run_envelope(
-    law: str, cells: Sequence[Cell], expected_delay: float = 0.0, chunk_size: int = 64
+    law: str,
+    cells: Sequence[Cell],
+    expected_delay: float = 0.0,
+    chunk_size: int = 64,
+    processes: int | None = None,
 ) -> list[Outcome]:
-    """Every cell under ``law`` (told ``expected_delay`` [s]) on the batch engine, in order."""
+    """Every cell under ``law`` (told ``expected_delay`` [s]), in order.
+
+    A law of :data:`~twsbr_core.loop.COMPILED_LAWS` runs on the batch engine in chunks of
+    ``chunk_size`` robots; another (``mpc``) on the classes
+    (:func:`~twsbr_offline.simulation.run_scenarios`) in ``processes`` worker processes
+    (default: the machine's cores), :data:`CLASS_CHUNK` cells at a time so that only that
+    many time series are held at once (about 0.6 MB each).
+    """
     scenarios = [cell_scenario(c, law, expected_delay) for c in cells]
-    return [judge(c, r) for c, r in zip(cells, simulate_batch(scenarios, chunk_size=chunk_size))]
+    if law in COMPILED_LAWS:
+        results = simulate_batch(scenarios, chunk_size=chunk_size)
+        return [judge(c, r) for c, r in zip(cells, results)]
+    processes = processes or os.cpu_count() or 1
+    outcomes: list[Outcome] = []
+    for first in range(0, len(cells), CLASS_CHUNK):
+        chunk = slice(first, first + CLASS_CHUNK)
+        results = run_scenarios(scenarios[chunk], processes)
+        outcomes += [judge(c, r) for c, r in zip(cells[chunk], results)]
+    return outcomes
 
 
-def summary(law: str, grid: str, outcomes: Sequence[Outcome]) -> dict[str, Any]:
-    """What summary.json holds."""
+def summary(
+    law: str, grid: str, outcomes: Sequence[Outcome], wall_time_s: float | None = None
+) -> dict[str, Any]:
+    """What summary.json holds (``wall_time_s``: the run's measured wall time [s], with the
+    processes it ran in and the 1-minute load average at its end)."""
     cells = [
         {
             **o.cell.coordinates(),
@@ -198,7 +232,89 @@ def summary(law: str, grid: str, outcomes: Sequence[Outcome]) -> dict[str, Any]:
         "cells": cells,
         "success_count": sum(o.success for o in outcomes),
         "cell_count": len(outcomes),
+        **run_facts(law, wall_time_s),
     }
+
+
+def run_facts(law: str, wall_time_s: float | None) -> dict[str, Any]:
+    """How a run of ``law`` went: its wall time [s], the worker processes of a law that runs
+    on the classes (None: the batch engine) and the 1-minute load average at its end."""
+    return {
+        "wall_time_s": wall_time_s,
+        "processes": None if law in COMPILED_LAWS else os.cpu_count() or 1,
+        "load_average": round(os.getloadavg()[0], 2),
+    }
+
+
+def load_summary(path: Path, law: str, grid: str) -> tuple[list[Outcome], dict[str, Any]]:
+    """The outcomes of a summary.json that ``--out`` wrote for ``law`` on ``grid``, and its
+    timing (``wall_time_s``, ``processes``, ``load_average``).
+
+    Raises:
+        ValueError: (one line, naming ``path``) unreadable, another law or grid, cells missing,
+            extra or out of order, or a verdict that contradicts its own fields.
+    """
+    import json
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable summary.json ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a summary.json (a JSON object expected)")
+    for key, expected in (("law", law), ("grid", grid)):
+        if data.get(key) != expected:
+            raise ValueError(f"{path}: {key} is {data.get(key)!r}, expected {expected!r}")
+    cells, rows = grid_cells(grid), data.get("cells")
+    if not isinstance(rows, list) or len(rows) != len(cells):
+        count = len(rows) if isinstance(rows, list) else "no"
+        raise ValueError(f"{path}: {count} cells, the {grid} grid has {len(cells)}")
+    outcomes = []
+    for i, (cell, row) in enumerate(zip(cells, rows)):
+        where = f"{path}: cell {i}"
+        if not isinstance(row, dict):
+            raise ValueError(f"{where} is not an object")
+        coordinates = {key: row.get(key) for key in cell.coordinates()}
+        if coordinates != cell.coordinates():
+            raise ValueError(f"{where} is {coordinates}, the {grid} grid's is "
+                             f"{cell.coordinates()}")  # fmt: skip
+        fell, error = row.get("fell"), row.get("x_max_abs_error_m")
+        valid_error = error is None if fell is True else (
+            isinstance(error, (int, float)) and not isinstance(error, bool) and error >= 0
+        )  # fmt: skip
+        if not isinstance(fell, bool) or not valid_error:
+            raise ValueError(f"{where}: fell {fell!r} with x_max_abs_error_m {error!r}")
+        outcome = Outcome(cell, fell, None if error is None else float(error))
+        if row.get("success") is not outcome.success:
+            raise ValueError(f"{where}: success {row.get('success')!r} contradicts fell and "
+                             "x_max_abs_error_m")  # fmt: skip
+        outcomes.append(outcome)
+    if data.get("success_count") != sum(o.success for o in outcomes):
+        raise ValueError(f"{path}: success_count {data.get('success_count')!r} is not the "
+                         "cells' count")  # fmt: skip
+    wall = data.get("wall_time_s")
+    if not isinstance(wall, (int, float)) or isinstance(wall, bool) or wall < 0:
+        raise ValueError(f"{path}: wall_time_s {wall!r} is not a measured time [s]")
+    return outcomes, {key: data.get(key) for key in ("wall_time_s", "processes", "load_average")}
+
+
+def load_results(directory: Path) -> dict[tuple[str, str], tuple[list[Outcome], dict[str, Any]]]:
+    """Every ``<law>_<grid>.json`` of ``directory`` (:func:`load_summary`), by (law, grid).
+
+    Raises:
+        ValueError: not a directory, none of those files in it, or a file that is not valid.
+    """
+    if not directory.is_dir():
+        raise ValueError(f"--results {directory}: not a directory")
+    found = {
+        (law, grid): load_summary(directory / f"{law}_{grid}.json", law, grid)
+        for law, grid in itertools.product(LAWS, GRIDS)
+        if (directory / f"{law}_{grid}.json").exists()
+    }
+    if not found:
+        raise ValueError(f"--results {directory}: holds no <law>_<grid>.json (law: "
+                         f"{'|'.join(LAWS)}, grid: {'|'.join(GRIDS)})")  # fmt: skip
+    return found
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,17 +331,25 @@ def dominance_failures(
     ]
 
 
+#: The baselines the default law must dominate (issue 11 item 4's floor), as the README names them.
+BASELINES = {"lqr": "LQR", "mpc": "MPC"}
+
+
 def table_lines(results: Mapping[str, Sequence[Outcome]]) -> list[str]:
-    """One row per law: successes, falls, x misses, and cells where LQR succeeds and it fails."""
+    """One row per law: successes, falls, x misses, and cells where a baseline of
+    :data:`BASELINES` in ``results`` (LQR or MPC) succeeds and it fails."""
+    baselines = [law for law in BASELINES if law in results]
+    names = " or ".join(BASELINES[law] for law in baselines) or "a baseline"
     lines = [
-        "| law | success | fell | x miss (no fall) | fails where LQR succeeds |",
+        f"| law | success | fell | x miss (no fall) | fails where {names} succeeds |",
         "|---|---|---|---|---|",
     ]
     for law, outcomes in results.items():
         n = len(outcomes)
         ok = sum(o.success for o in outcomes)
         fell = sum(o.fell for o in outcomes)
-        below = len(dominance_failures(outcomes, [results["lqr"]])) if "lqr" in results else "-"
+        others = [results[b] for b in baselines]
+        below = len(dominance_failures(outcomes, others)) if others else "-"
         lines.append(
             f"| {LAW_TITLES[law]} | {ok}/{n} ({100 * ok / n:.0f} %) | {fell} | "
             f"{n - ok - fell} | {below} |"
@@ -299,10 +423,34 @@ def grid_section(grid: str, per_law: Mapping[str, Sequence[Outcome]]) -> list[st
     return [f"{grid.capitalize()} grid: {grid_description(grid)}.", "", *table_lines(per_law)]
 
 
+def timing_lines(timings: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The measured wall time of each law's full grid (``timings[law]``: :func:`run_facts`)."""
+    lines = [
+        f"Wall time of each law's full grid, measured on this machine ({os.cpu_count()} cores "
+        "shared with other users: the load average says how busy it was). The compiled laws "
+        "run on the batch engine; the MPC runs on the classes, one QP solve per sample from "
+        "Python (compiled code cannot call the solver), in worker processes, so "
+        "`twsbr-envelope --readme README.md --results DIR` reuses a `summary.json` that "
+        "`twsbr-envelope --law mpc --grid full --out ...` wrote, copied to `DIR/mpc_full.json`:",
+        "",
+        "| law | engine | wall time | load average at the end |",
+        "|---|---|---|---|",
+    ]
+    for law, facts in timings.items():
+        wall, processes = facts["wall_time_s"], facts["processes"]
+        engine = "batch (compiled)" if processes is None else f"classes, {processes} processes"
+        lines.append(f"| {LAW_TITLES[law]} | {engine} | {wall:.0f} s ({wall / 60:.1f} min) | "
+                     f"{facts['load_average']:g} |")  # fmt: skip
+    return lines
+
+
 def render(
-    results: Mapping[str, Mapping[str, Sequence[Outcome]]], figures: Sequence[str] = ()
+    results: Mapping[str, Mapping[str, Sequence[Outcome]]],
+    figures: Sequence[str] = (),
+    timings: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
-    """The README block from ``results[grid][law]`` (and links to ``figures``)."""
+    """The README block from ``results[grid][law]`` (and links to ``figures``; ``timings``:
+    the full grid's, :func:`timing_lines`)."""
     lines = [BEGIN, "", "_Generated by `twsbr-envelope --readme README.md`; every number below "
              "is computed._", ""]  # fmt: skip
     for grid, per_law in results.items():
@@ -321,6 +469,8 @@ def render(
             *limit_lines(results["full"]),
             "",
         ]
+    if timings:
+        lines += [*timing_lines(timings), ""]
     lines += [f"![{Path(f).name}]({f})" for f in figures]
     if figures:
         lines.append("")
@@ -400,32 +550,51 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--readme", type=Path,
                         help="run every law on the full and quick grids and rewrite this "
                         "README's generated block")  # fmt: skip
+    parser.add_argument("--results", type=Path,
+                        help="with --readme: reuse DIR/<law>_<grid>.json (a summary.json "
+                        "that --out wrote) instead of running that law on that grid")  # fmt: skip
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"),
                         help="with --readme: the full grid's heat maps go here, "
                         "envelope_<law>.png (default docs/figures)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.out is None and args.readme is None:
         parser.error("give --out DIR (one law) or --readme README.md (every law)")
+    if args.results is not None and args.readme is None:
+        parser.error("--results needs --readme")
+    try:
+        stored = load_results(args.results) if args.results is not None else {}
+    except ValueError as exc:
+        print(f"twsbr-envelope: error: {exc}", file=sys.stderr)
+        return 2
     start = wallclock.perf_counter()
     if args.readme is not None:
-        results = {
-            grid: {law: run_envelope(law, grid_cells(grid)) for law in LAWS}
-            for grid in ("full", "quick")
-        }
+        results: dict[str, dict[str, list[Outcome]]] = {}
+        timings: dict[str, dict[str, Any]] = {}
+        for grid, law in itertools.product(("full", "quick"), LAWS):
+            if (law, grid) in stored:
+                results.setdefault(grid, {})[law], facts = stored[law, grid]
+            else:
+                began = wallclock.perf_counter()
+                results.setdefault(grid, {})[law] = run_envelope(law, grid_cells(grid))
+                facts = run_facts(law, wallclock.perf_counter() - began)
+            if grid == "full":
+                timings[law] = facts
         args.figures.mkdir(parents=True, exist_ok=True)
         figures = []
         for law, outcomes in results["full"].items():
             heatmap(outcomes, law, args.figures / f"envelope_{law}.png")
             figures.append(f"{args.figures}/envelope_{law}.png")
         text = args.readme.read_text(encoding="utf-8")
-        args.readme.write_text(replace_section(text, render(results, figures), BEGIN, END),
-                               encoding="utf-8")  # fmt: skip
+        block = render(results, figures, timings)
+        args.readme.write_text(replace_section(text, block, BEGIN, END), encoding="utf-8")
     if args.out is not None:
         from .io import atomic_output_dir, write_json_atomic
 
+        began = wallclock.perf_counter()
         outcomes = run_envelope(args.law, grid_cells(args.grid), args.expected_delay)
+        took = wallclock.perf_counter() - began
         with atomic_output_dir(args.out) as tmp:
-            write_json_atomic(tmp / "summary.json", summary(args.law, args.grid, outcomes))
+            write_json_atomic(tmp / "summary.json", summary(args.law, args.grid, outcomes, took))
             if not args.no_figures:
                 heatmap(outcomes, args.law, tmp / "heatmap.png")
         ok = sum(o.success for o in outcomes)
