@@ -223,6 +223,8 @@ def _swap_first_two(data: dict) -> None:
         (lambda d: d["cells"][7].update(fell=False), "cell 7: fell False with x_max"),
         (lambda d: d.update(success_count=3), "success_count 3 is not"),
         (lambda d: d.update(wall_time_s=None), "wall_time_s None is not"),
+        (lambda d: d.update(load_average="high"), "load_average 'high' is not"),
+        (lambda d: d.update(processes=2), "processes 2 is not how paper runs"),
     ],
 )
 def test_a_bad_results_file_is_a_one_line_error(paper_quick, tmp_path, capsys, tamper, message):

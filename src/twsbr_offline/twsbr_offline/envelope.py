@@ -292,10 +292,17 @@ def load_summary(path: Path, law: str, grid: str) -> tuple[list[Outcome], dict[s
     if data.get("success_count") != sum(o.success for o in outcomes):
         raise ValueError(f"{path}: success_count {data.get('success_count')!r} is not the "
                          "cells' count")  # fmt: skip
-    wall = data.get("wall_time_s")
-    if not isinstance(wall, (int, float)) or isinstance(wall, bool) or wall < 0:
-        raise ValueError(f"{path}: wall_time_s {wall!r} is not a measured time [s]")
-    return outcomes, {key: data.get(key) for key in ("wall_time_s", "processes", "load_average")}
+    facts = {key: data.get(key) for key in ("wall_time_s", "processes", "load_average")}
+    for key, kind in (("wall_time_s", "a measured time [s]"), ("load_average", "a load")):
+        value = facts[key]
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or value < 0:
+            raise ValueError(f"{path}: {key} {value!r} is not {kind}")
+    processes = facts["processes"]
+    if law in COMPILED_LAWS and processes is not None or law not in COMPILED_LAWS and (
+        not isinstance(processes, int) or isinstance(processes, bool) or processes < 1
+    ):  # fmt: skip
+        raise ValueError(f"{path}: processes {processes!r} is not how {law} runs")
+    return outcomes, facts
 
 
 def load_results(directory: Path) -> dict[tuple[str, str], tuple[list[Outcome], dict[str, Any]]]:
