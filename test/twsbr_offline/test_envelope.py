@@ -22,6 +22,11 @@ def quick() -> dict[str, list[envelope.Outcome]]:
     return {law: envelope.run_envelope(law, cells) for law in envelope.LAWS}
 
 
+#: For the tests on the fixture: whichever runs first builds it, and on a loaded VM the MPC's
+#: minute of CPU can take several minutes of wall time (measured: 4 min at load average 11).
+QUICK_TIMEOUT = pytest.mark.timeout(900)
+
+
 def test_the_grids_are_the_issues():
     full, quick = envelope.grid_cells("full"), envelope.grid_cells("quick")
     assert len(full) == 9 * 4 * 4 * 3 * 3 * 2 == 2592 and len(quick) == 120
@@ -54,6 +59,7 @@ def test_the_success_rule_is_no_fall_and_the_x_bound_after_settling():
     assert fallen.fell and not fallen.success and fallen.x_max_abs_error_m is None
 
 
+@QUICK_TIMEOUT
 def test_the_default_law_succeeds_wherever_lqr_or_mpc_does_on_the_quick_grid(quick):
     """Issue 11 item 4's floor, cell by cell, and its aim (every cell) on the quick grid."""
     robust, lqr, mpc = quick["robust"], quick["lqr"], quick["mpc"]
@@ -68,6 +74,7 @@ def test_the_default_law_succeeds_wherever_lqr_or_mpc_does_on_the_quick_grid(qui
     assert sum(o.fell for o in quick["coupled"]) > 0  # and the old default falls in it
 
 
+@QUICK_TIMEOUT
 def test_the_mpc_runs_on_the_classes_cell_by_cell_in_order(quick, monkeypatch):
     """In one process and 2 cells per run_scenarios call, the same verdicts as the fixture's
     (one worker process per core, 128 cells per call)."""
@@ -96,6 +103,7 @@ def test_the_table_counts_cells_below_either_baseline():
     assert only_lqr[2].endswith("| 1 |")
 
 
+@QUICK_TIMEOUT
 def test_the_readme_block_shows_the_quick_grid_as_computed_today(quick):
     text = README.read_text(encoding="utf-8")
     block = text[text.index(envelope.BEGIN) : text.index(envelope.END)]
@@ -173,6 +181,7 @@ def test_largest_lean_needs_every_smaller_lean_to_succeed():
     assert envelope.largest_lean([outcome(0.0, False)], 10.0, 0.0) is None
 
 
+@QUICK_TIMEOUT
 def test_told_an_expected_delay_the_default_still_dominates_up_to_twice_that(quick):
     """Issue 11 item 4: configured with d_e = 7.5 ms (1.5 periods), the quick grid's true
     delays 0 and 15 ms (= 2 d_e): no cell where LQR succeeds and the default fails."""
