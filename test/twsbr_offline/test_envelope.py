@@ -111,12 +111,15 @@ def test_the_readme_block_shows_the_quick_grid_as_computed_today(quick):
     # The full grid's rows need every cell (about a minute per law): structure only.
     full = block[block.index("Full grid: ") : block.index("Quick grid: ")]
     assert envelope.grid_description("full") in full
-    for law in envelope.LAWS:
-        assert f"| {envelope.LAW_TITLES[law]} | " in full
-    assert "| fails where LQR or MPC succeeds |" in full
+    for law in envelope.LAWS:  # in the full table, or said to be left out of it
+        assert (f"| {envelope.LAW_TITLES[law]} | " in full
+                or f"`{law}` not run on the full grid for this README" in block)
+    with_mpc = f"| {envelope.LAW_TITLES['mpc']} | " in full
+    assert f"| fails where {'LQR or MPC' if with_mpc else 'LQR'} succeeds |" in full
     assert envelope.render({}).splitlines()[-3] in block  # the notes
-    assert "![envelope_mpc.png](docs/figures/envelope_mpc.png)" in block
-    assert (README.parent / "docs/figures/envelope_mpc.png").stat().st_size > 0
+    if with_mpc:
+        assert "![envelope_mpc.png](docs/figures/envelope_mpc.png)" in block
+        assert (README.parent / "docs/figures/envelope_mpc.png").stat().st_size > 0
 
 
 def test_the_readme_says_each_full_grid_s_measured_wall_time():
@@ -124,11 +127,14 @@ def test_the_readme_says_each_full_grid_s_measured_wall_time():
     block = text[text.index(envelope.BEGIN) : text.index(envelope.END)]
     header = envelope.timing_lines({})
     assert "\n".join(header) in block
-    rows = block[block.index(header[-1]) :].split("\n\n")[0].splitlines()[1:]
+    table = block[block.index("\n".join(header)) + len("\n".join(header)) :]
+    rows = table.strip("\n").split("\n\n")[0].splitlines()
+    full = block[block.index("Full grid: ") : block.index("Quick grid: ")]
+    laws = [law for law in envelope.LAWS if f"| {envelope.LAW_TITLES[law]} | " in full]
     assert [row.split(" | ")[0] for row in rows] == [
-        f"| {envelope.LAW_TITLES[law]}" for law in envelope.LAWS
+        f"| {envelope.LAW_TITLES[law]}" for law in laws
     ]
-    for law, row in zip(envelope.LAWS, rows):
+    for law, row in zip(laws, rows):
         engine, wall, load = row.split(" | ")[1:4]
         assert engine == "batch (compiled)" if law != "mpc" else engine.startswith("classes, ")
         assert re.fullmatch(r"\d+ s \(\d+\.\d min\)", wall)
@@ -264,3 +270,11 @@ def test_results_must_be_a_directory_of_summaries(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         envelope.main(["--out", str(tmp_path / "o"), "--results", str(tmp_path)])
     assert exc.value.code == 2 and "--results needs --readme" in capsys.readouterr().err
+
+
+def test_a_law_left_out_of_the_full_grid_is_said_to_be_with_its_quick_grid_cost():
+    line = envelope.skipped_line("mpc", {"wall_time_s": 241.0, "load_average": 11.0})
+    assert line.startswith("`mpc` not run on the full grid for this README")
+    assert "took 241 s here (load average 11)" in line and "2592 cells" in line
+    assert line in envelope.render({}, skipped={"mpc": {"wall_time_s": 241.0,
+                                                        "load_average": 11.0}})
