@@ -122,9 +122,9 @@ def test_the_readme_block_shows_the_quick_grid_as_computed_today(quick):
 def test_the_readme_says_each_full_grid_s_measured_wall_time():
     text = README.read_text(encoding="utf-8")
     block = text[text.index(envelope.BEGIN) : text.index(envelope.END)]
-    header = envelope.timing_lines({})
-    assert "\n".join(header) in block
-    rows = block[block.index(header[-1]) :].split("\n\n")[0].splitlines()[1:]
+    header = "\n".join(envelope.timing_lines({}))
+    assert header in block
+    rows = block[block.index(header) + len(header) :].split("\n\n")[0].splitlines()[1:]
     assert [row.split(" | ")[0] for row in rows] == [
         f"| {envelope.LAW_TITLES[law]}" for law in envelope.LAWS
     ]
