@@ -134,11 +134,11 @@ def test_an_expected_delay_runs_in_the_graph_like_offline(
 
 
 @pytest.mark.ros
-def test_mpc_runs_in_the_graph_bit_for_bit_like_offline(
+def test_mpc_runs_in_the_graph_like_offline(
     ros_env: dict[str, str], tmp_path: Path
 ) -> None:
     """``--control-law mpc``: the controller node solves the MPC (twsbr_mpc, found by the
-    core's builder) on the baseline's observer; every column equals the offline run."""
+    core's builder) on the baseline's observer; every column equals the offline run to 1e-9."""
     out = tmp_path / 'mpc'
     cmd = [
         sys.executable, '-m', 'twsbr_bringup.launch', '--scenario', 'paper_scenario_1',
@@ -154,5 +154,8 @@ def test_mpc_runs_in_the_graph_bit_for_bit_like_offline(
     offline = simulate(scenario)
     assert not offline.fell and len(graph) == len(offline.data)
     assert np.max(np.abs(offline.column('c_left'))) == 20.0  # the limit was active
+    # Not bit for bit: ProxQP's sums can round differently from one process to the next (a
+    # fresh-clone run differed by 1.6e-14 m in x); 1e-9 is far below anything physical.
     for name in PARITY_COLUMNS:
-        np.testing.assert_array_equal(graph[name], offline.column(name), err_msg=name)
+        np.testing.assert_allclose(graph[name], offline.column(name), rtol=0, atol=1e-9,
+                                   err_msg=name)

@@ -98,8 +98,11 @@ def check_run(discovery: str, run: BedRun) -> None:
     s = summary(run)
     logs = {name: text[-2000:] for name, text in run.logs.items()}
 
-    # Every process ran to the end and stopped cleanly.
-    assert all(code == 0 for code in run.returncodes.values()), (run.returncodes, logs)
+    # Every process ran to the end and stopped cleanly; the recorder with status 1, as it
+    # does when it lost messages (the 2 s link loss, best effort) and said so.
+    expected = {name: 1 if name == 'record' else 0 for name in run.returncodes}
+    assert run.returncodes == expected, (run.returncodes, logs)
+    assert 'twsbr-record: LOST ' in run.logs['record'], logs['record']
 
     # The graph balances, whatever the laptop does.
     assert s['latency']['alone']['samples'] > 0.9 * run.plan.alone_s * 200

@@ -12,7 +12,8 @@ torque path through observer, reference and controller, whenever the probe itsel
 run. It also keeps
 psi of ``ground_truth/state`` and every ``/diagnostics`` status (with its receipt time). It holds
 subscriptions on the simulator's start-up barrier topics until the first measurement (so the
-simulator, with ``wait_for_monitor``, starts only once the probe is matched), prints
+simulator, with ``wait_for_monitor``, starts only once the probe is matched and said
+``recorder_ready``, on the loop's first command), prints
 ``first-sample <system clock ns>`` when the first measurement arrives, and writes everything as
 JSON to ``--out`` on SIGINT / SIGTERM.
 """
@@ -32,12 +33,13 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_common import topics
 from twsbr_common.executors import make_executor
 from twsbr_common.health import DIAGNOSTICS, DIAGNOSTICS_QOS, values_of
-from twsbr_common.runtime import DATA_QOS, spin_until, stamp_ns
+from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, spin_until, stamp_ns
 
 
 class NetProbe(Node):
@@ -61,6 +63,10 @@ class NetProbe(Node):
         self.create_subscription(JointState, topics.CONTROL_EFFORT, self._on_effort, DATA_QOS)
         self.create_subscription(JointState, topics.GROUND_TRUTH_STATE, self._on_truth, DATA_QOS)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, DIAGNOSTICS_QOS)
+        # The simulator (``wait_for_monitor``) starts its real-time run only once a monitor
+        # said recorder_ready: the probe says it on the first command, when the loop is closed.
+        self._ready_pub = self.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS)
+        self._ready_sent = False
 
     def _on_meas(self, msg: JointState, info: dict[str, int]) -> None:
         self.meas.setdefault(stamp_ns(msg.header.stamp), info['source_timestamp'])
@@ -72,6 +78,9 @@ class NetProbe(Node):
 
     def _on_effort(self, msg: JointState, info: dict[str, int]) -> None:
         self.effort.setdefault(stamp_ns(msg.header.stamp), info['source_timestamp'])
+        if not self._ready_sent:  # latched (transient local): once is enough
+            self._ready_pub.publish(Empty())
+            self._ready_sent = True
 
     def _on_truth(self, msg: JointState) -> None:
         self.psi.append((stamp_ns(msg.header.stamp), float(msg.position[1])))
