@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from twsbr_common.recovery import RESTART_BACK_S, RESTART_QUIET_S
+from twsbr_core.observer import MAX_INTERVAL_S
 from twsbr_offline.metrics import METRICS_BEGIN, METRICS_END, metrics_markdown
 from twsbr_testing.paths import README
 
@@ -39,3 +41,11 @@ def test_lean_scan_block_is_current() -> None:
     text = README.read_text(encoding="utf-8")
     section = text[text.index(BEGIN) : text.index(END) + len(END)]
     assert section == render(json.loads(RESULTS.read_text(encoding="utf-8")))
+
+
+def test_restart_and_lost_stream_numbers_are_the_codes() -> None:
+    """The restart rule and the observer's longest interval, as the README states them."""
+    text = " ".join(README.read_text(encoding="utf-8").split())
+    assert f"more than {RESTART_BACK_S:g} s behind the last accepted one" in text
+    assert f"silent for {RESTART_QUIET_S:g} s of wall time" in text
+    assert f"refuses any interval over {MAX_INTERVAL_S:g} s as a lost stream" in text

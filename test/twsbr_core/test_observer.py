@@ -9,6 +9,7 @@ import pytest
 
 from twsbr_core.models import PhysicalModel
 from twsbr_core.observer import (
+    MAX_INTERVAL_S,
     PAPER_INITIAL_ESTIMATE,
     AdaptiveObserver,
     ObserverConfig,
@@ -93,6 +94,11 @@ def test_observer_rejects_bad_measurements_and_time_going_backwards():
     with pytest.raises(ValueError, match="backwards"):
         obs.update(0.005, (0, 0, 0), (0, 0))
     assert obs.time == pytest.approx(0.01)
+    # A stamp years ahead (a garbage message) is refused at once, not integrated for hours.
+    with pytest.raises(ValueError, match="lost stream"):
+        obs.update(1e9, (0, 0, 0), (0, 0))
+    assert obs.time == pytest.approx(0.01)
+    obs.update(0.01 + MAX_INTERVAL_S, (0, 0, 0), (0, 0))  # the longest interval still counts
 
 
 def test_observer_config_validation_names_the_field():

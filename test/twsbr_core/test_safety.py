@@ -111,6 +111,16 @@ def test_reset_forgets_the_last_stamp():
     assert check.check([0, 0, 0], stamp=0.0) == (0.0, 0.0, 0.0)
 
 
+def test_reset_to_a_new_time_base_checks_the_next_stamps_against_it():
+    check = VectorCheck(names=["x", "psi", "delta"], length=3, limits=[1e3, 3.2, 1e4], max_jump=5.0)
+    check.check([0, 0, 0], stamp=10.0)
+    check.reset(0.0)  # a restarted publisher's first stamp, already accepted
+    with pytest.raises(RejectedInput) as info:
+        check.check([0, 0, 0], stamp=1e9)
+    assert info.value.reason == "stamp_jump"
+    assert check.check([0, 0, 0], stamp=0.005) == (0.0, 0.0, 0.0)
+
+
 def test_dropout_monitor_counts_missing_samples_and_holds_degraded_in_sample_time():
     monitor = DropoutMonitor(period=0.005, hold=1.0)
     for k in range(10):

@@ -210,14 +210,20 @@ def test_observer_follows_a_restarted_driver_and_refuses_a_reset_mid_run(
         response = h.call_reset("twsbr_observer")
         assert not response.success and "--observer" in response.message
         assert node.resets == 0
-        # The driver dies and comes back: 0.5 s of silence, then its sample 0 and 1.
+        # The driver dies and comes back: 0.5 s of silence, then its sample 0 and 1, with a
+        # garbage message stamped years ahead between them: the new time base starts at the
+        # restart's stamp, so that is a jump (had the restart forgotten its stamp, the garbage
+        # would pass as a first sample and the observer would try to integrate the years).
         time.sleep(0.5)
-        for k in range(2):
-            meas.publish(joint_state(k * STEP_NS, NAMES, (0.0, 0.02, 0.0)))
+        meas.publish(joint_state(0, NAMES, (0.0, 0.02, 0.0)))
+        assert h.spin_until(lambda: len(states) >= 4)
+        meas.publish(joint_state(10**18, NAMES, (0.0, 0.02, 0.0)))
+        meas.publish(joint_state(STEP_NS, NAMES, (0.0, 0.02, 0.0)))
         assert h.spin_until(lambda: len(states) >= 5)
         assert [s.header.stamp.nanosec for s in states[3:]] == [0, STEP_NS]
         assert node._measurement_base.restarts == 1
-        assert dict(check.rejected) == {"stamp_order": 1}  # the restart is not a rejection
+        # The restart is not a rejection; the garbage is.
+        assert dict(check.rejected) == {"stamp_order": 1, "stamp_jump": 1}
         # Re-initialised at the new sample 0 from its measurement, as at a first start.
         fresh = build_observer(load_scenario("paper_scenario_1"))
         expected = fresh.update(0.0, (0.0, 0.02, 0.0), (0.0, 0.0))

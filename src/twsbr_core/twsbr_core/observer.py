@@ -43,6 +43,10 @@ from .timebase import ns_from_time
 # Section 4 of the paper: initial estimate and gains.
 PAPER_INITIAL_ESTIMATE = (0.1, 0.24, 0.5, 0.5, 0.5, 0.0)
 PAPER_INITIAL_ALPHA = 0.0
+#: Longest interval [s] between two measurements the observer integrates. A longer one is a
+#: lost stream (or a garbage stamp), not a sample: it would cost interval / max_substep RK4
+#: substeps (a stamp years ahead: hours of CPU inside one call), so it is refused instead.
+MAX_INTERVAL_S = 60.0
 
 #: A sampled observer's bookkeeping (:attr:`SampledObserver.sampling`): its settings, the
 #: last measurement y = (x [m], psi [rad], delta [rad]) at ``time`` [s] (``started`` after it)
@@ -216,7 +220,8 @@ class SampledObserver:
         time origin.
 
         Raises:
-            ValueError: if ``time`` goes backwards or the measurement is not 3 finite numbers.
+            ValueError: if ``time`` goes backwards or lies more than :data:`MAX_INTERVAL_S`
+                after the previous measurement, or the measurement is not 3 finite numbers.
         """
         y = (float(measurement[0]), float(measurement[1]), float(measurement[2]))
         if not all(math.isfinite(v) for v in y):
@@ -224,6 +229,11 @@ class SampledObserver:
         last = self.time
         if last is not None and time < last:
             raise ValueError(f"measurement time went backwards: {time} < {last}")
+        if last is not None and time - last > MAX_INTERVAL_S:
+            raise ValueError(
+                f"measurement {time - last:.6g} s after the previous one (> {MAX_INTERVAL_S:g} s):"
+                " a lost stream, not a sampling interval"
+            )
         u = (float(control[0]), float(control[1]))
         queue = self._sampling["queue"]  # a view: the kernels write the record in place
         delay_ns = int(self._sampling[0]["delay_ns"])

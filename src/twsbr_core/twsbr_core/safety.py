@@ -150,9 +150,11 @@ class VectorCheck:
         self.rejected[reason] += 1
         return RejectedInput(reason, detail)
 
-    def reset(self) -> None:
-        """Forget the last stamp (after a reset of the node, any stamp is accepted again)."""
-        self._last_stamp = None
+    def reset(self, stamp: float | None = None) -> None:
+        """Forget the last stamp: after a reset of the node any stamp is accepted again, or,
+        with ``stamp`` [s], the stamp of a new time base already accepted (the next ones are
+        checked against it)."""
+        self._last_stamp = stamp
 
     @property
     def last_stamp(self) -> float | None:

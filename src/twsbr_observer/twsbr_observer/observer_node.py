@@ -170,6 +170,10 @@ class ObserverNode(Node):
                 f'({self._measurement_base.restarts} so far)'
             )
             self._start_over()
+            # The new time base starts at this stamp: the next measurement is checked against
+            # it (forgetting it would let a garbage stamp years ahead through as a "first" one,
+            # and the observer would then integrate those years).
+            self._measurement_check.reset(t)
         self._last_measurement_wall = start
         if self._last_ns is not None and ns <= self._last_ns:
             if ns == self._last_ns and self._have_estimate:
