@@ -110,8 +110,8 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
     return series, wall, logs_text, np.array(sorted(applied)).reshape(-1, 3)
 
 
-#: Initial lean [rad] of the real-time MuJoCo run (see its docstring).
-REALTIME_LEAN_RAD = 0.05
+#: Law of the real-time MuJoCo run (see its docstring).
+REALTIME_LAW = os.environ.get('TWSBR_MJ_RT_LAW', 'robust')
 
 
 @pytest.mark.ros
@@ -183,14 +183,13 @@ def test_graph_balances_moves_and_holds_the_slope_on_mujoco(
 def test_graph_balances_on_mujoco_in_real_time(ros_env: dict[str, str], tmp_path: Path) -> None:
     """Wall-clock timer, zero-order hold, and the adapter's real-robot pairing (latest IMU).
 
-    Started from a 0.05 rad lean instead of the acceptance scenario's 0.2 rad: from 0.2 rad
-    the first swing saturates at about 90 N m, and with wall-clock latency the recovery then
-    diverged in about one run in five on the 2-core VM (lockstep, above, covers 0.2 rad).
+    From the acceptance scenario's 0.2 rad lean, with the default (robust) law: the first
+    swing asks for about 90 N m, and with wall-clock latency the coupled law's recovery
+    diverged in about one run in five on the 2-core VM (it ran from 0.05 rad until then).
     """
     data = yaml.safe_load(config_file(ACCEPTANCE_SCENARIO).read_text())
-    data['initial_state'][1] = REALTIME_LEAN_RAD
-    data['observer']['initial_estimate'][1] = REALTIME_LEAN_RAD
-    scenario = tmp_path / 'mujoco_move_slope_small_lean.yaml'
+    data['control']['law'] = REALTIME_LAW
+    scenario = tmp_path / 'mujoco_move_slope_default_law.yaml'
     scenario.write_text(yaml.safe_dump(data))
     commands = node_commands(str(scenario), mode='realtime', duration=6.0,
                                    pairing='latest')
