@@ -111,7 +111,7 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
 
 
 #: Law of the real-time MuJoCo run (see its docstring).
-REALTIME_LAW = os.environ.get('TWSBR_MJ_RT_LAW', 'robust')
+REALTIME_LAW = 'robust'
 
 
 @pytest.mark.ros

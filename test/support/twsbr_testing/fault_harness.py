@@ -241,13 +241,16 @@ def run_graph(
     duration: float = 5.0,
     log_dir: Path,
     during: Callable[[Probe, dict[str, subprocess.Popen[str]]], dict[str, Any]] | None = None,
+    scenario: Path | None = None,
 ) -> RunResult:
     """Run the real-time graph for ``duration`` seconds of plant time under ``fault``, and
     1.5 s more for the last diagnostics (or until the robot falls).
 
     ``during(probe, procs)`` runs once the simulation has started (e.g. a flood) and returns
-    extra results. Returns after every node has been stopped with SIGINT; a node that was not
-    alive at the end, or did not exit with 0, shows in ``returncodes``.
+    extra results. ``scenario`` replaces :func:`fault_scenario` (``bench/fault_start.py``
+    runs paper scenario 1's own start). Returns after every node has been stopped with
+    SIGINT; a node that was not alive at the end, or did not exit with 0, shows in
+    ``returncodes``.
     """
     context = Context()
     rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
@@ -267,7 +270,7 @@ def run_graph(
     extra: dict[str, Any] = {}
     alive_at_end: dict[str, bool] = {}
     try:
-        scenario = fault_scenario(log_dir)
+        scenario = scenario or fault_scenario(log_dir)
         for name, cmd in graph_processes(duration + 30.0, scenario).items():
             logs[name] = (log_dir / f"{name}.log").open("w+")
             procs[name] = subprocess.Popen(
