@@ -118,6 +118,26 @@ def reserve_domain_id() -> tuple[int, int]:
     raise RuntimeError('no free ROS domain id')
 
 
+def ros_env_for_bench(log_root: Path) -> tuple[dict[str, str], int | None]:
+    """(environment, fd of a held domain lock or None) for a bench's ROS processes:
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_DOMAIN_ID`` from the environment (else
+    one reserved by :func:`reserve_domain_id`, held until the fd is closed) and
+    ``ROS_LOG_DIR`` under ``log_root``. This process's own environment gets the same values."""
+    from twsbr_common.executors import default_ros_env
+
+    lock_fd = None
+    domain = os.environ.get('ROS_DOMAIN_ID')
+    if not domain:
+        reserved, lock_fd = reserve_domain_id()
+        domain = str(reserved)
+    (log_root / 'ros_log').mkdir(parents=True, exist_ok=True)
+    env = default_ros_env()
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=domain,
+               ROS_LOG_DIR=str(log_root / 'ros_log'), PYTHONUNBUFFERED='1')
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=domain)
+    return env, lock_fd
+
+
 def _param(name: str, value: object) -> list[str]:
     if isinstance(value, bool):
         value = 'true' if value else 'false'

@@ -66,23 +66,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f'start_orders: not an order of {README_ORDER}: {bad}', file=sys.stderr)
             return 2
 
-    from twsbr_common.executors import default_ros_env
     from twsbr_testing.start_order import run_order
 
-    lock_fd = None
-    domain = os.environ.get('ROS_DOMAIN_ID')
-    if not domain:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from graph import reserve_domain_id  # bench/graph.py
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from graph import ros_env_for_bench  # bench/graph.py
 
-        reserved, lock_fd = reserve_domain_id()
-        domain = str(reserved)
     log_root = args.logs or Path(tempfile.mkdtemp(prefix='twsbr-start-orders-'))
-    env = default_ros_env()
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=domain,
-               ROS_LOG_DIR=str(log_root / 'ros_log'), PYTHONUNBUFFERED='1')
-    (log_root / 'ros_log').mkdir(parents=True, exist_ok=True)
-    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=domain)
+    env, lock_fd = ros_env_for_bench(log_root)
+    domain = env['ROS_DOMAIN_ID']
     print(f'{platform.platform()}; cpu count {os.cpu_count()}; python '
           f'{platform.python_version()}; load average {os.getloadavg()[0]:.2f} (before)')
     print(f'{len(orders)} orders, gap {args.gap:g} s, {args.duration:g} s each, '

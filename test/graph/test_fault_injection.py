@@ -24,6 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+import twsbr_core
 from twsbr_common import topics
 from twsbr_common.runtime import DATA_QOS
 from twsbr_testing.fault_harness import (
@@ -200,6 +201,17 @@ def test_duplicated_and_reordered_measurements(ros_env, tmp_path):
 
 def test_delayed_measurements(ros_env, tmp_path):
     result = run("delayed 0-20 ms", ros_env, tmp_path, Delayed())
+    assert_balanced(result)
+
+
+def test_paper_scenario_1s_own_start_balances_in_real_time(ros_env, tmp_path):
+    """No fault, from psi(0) = 0.5 rad with the paper's initial estimate (shipped scenario):
+    the primed start-up and the default law recover and balance (at about half the torque
+    limit, or at the limit after a command outage of the loaded machine). The fault rows keep
+    the upright start: at t = 1 s, when their faults begin, the robot is still recovering
+    from 0.5 rad (README)."""
+    scenario = Path(twsbr_core.__file__).parent / "scenarios" / "paper_scenario_1.yaml"
+    result = run("scenario 1's start", ros_env, tmp_path, Fault(), scenario=scenario)
     assert_balanced(result)
 
 

@@ -11,22 +11,24 @@ after a silence.
 from __future__ import annotations
 
 import re
-import signal
-import subprocess
 import time
 from pathlib import Path
 
 import pytest
 
-from twsbr_testing.fault_harness import TORQUE_LIMIT, Fault, graph_processes, run_graph
+from twsbr_testing.fault_harness import (
+    BALANCED_PSI,
+    TORQUE_LIMIT,
+    Fault,
+    kill_and_start_again,
+    run_graph,
+)
 
 pytestmark = pytest.mark.ros
 
 DURATION_S = 5.0
 #: Plant time [s] of the first run at which the simulator is killed.
 KILL_AT_S = 1.5
-#: Balancing: max |psi| [rad] over the last second of the new run (the fault suite's bound).
-BALANCED_PSI = 0.25
 #: Wall time [s] from the start of the new simulator process to its loop closing (sample 0
 #: answered): its own start-up (Python, scipy, DDS discovery, the 0.5 s barrier), on a shared
 #: 2-core machine. The other nodes add nothing once they follow the new time base.
@@ -40,17 +42,9 @@ def test_simulator_restart_is_followed_by_balance_without_a_reset(
     seen: dict[str, object] = {}
 
     def kill_and_restart(probe, procs) -> dict[str, float]:  # noqa: ANN001
-        deadline = time.monotonic() + 30.0
-        while probe.psi[-1][0] < KILL_AT_S and time.monotonic() < deadline:
-            time.sleep(0.01)
-        killed_at = probe.psi[-1][0]
-        procs["sim"].send_signal(signal.SIGKILL)
-        procs["sim"].wait(timeout=10)
-        start, started_wall = time.monotonic(), time.time()
-        command = graph_processes(DURATION_S + 30.0, tmp_path / "fault_injection.yaml")["sim"]
-        handle = sim_log.open("w")
-        procs["sim"] = subprocess.Popen(command, env=ros_env, stdout=handle,
-                                        stderr=subprocess.STDOUT, text=True)  # fmt: skip
+        killed_at, started_wall = kill_and_start_again(
+            probe, procs, "sim", KILL_AT_S, ros_env, tmp_path / "fault_injection.yaml", sim_log)
+        start = time.monotonic()
         # Wait for the new run's sample 0 (ground truth stamped 0 after the kill).
         n = len(probe.psi)
         seen.update(probe=probe, restart_index=n)

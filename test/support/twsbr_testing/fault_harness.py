@@ -218,6 +218,27 @@ def graph_processes(duration: float, scenario: Path) -> dict[str, list[str]]:
     return cmds
 
 
+def kill_and_start_again(
+    probe: Probe, procs: dict[str, subprocess.Popen[str]], name: str, at_s: float,
+    env: dict[str, str], scenario: Path, log: Path,
+) -> tuple[float, float]:
+    """SIGKILL node ``name`` once the probe's ground truth reaches plant time ``at_s`` [s],
+    then start it again at once with its command line (output to ``log``), in ``procs``
+    (so the run stops and judges the new process). Returns the plant time [s] of the kill
+    and the wall time (``time.time()``) [s] of the new process's start."""
+    deadline = time.monotonic() + 30.0
+    while probe.psi[-1][0] < at_s and time.monotonic() < deadline:
+        time.sleep(0.01)
+    killed_at = probe.psi[-1][0]
+    procs[name].send_signal(signal.SIGKILL)
+    procs[name].wait(timeout=10)
+    command = graph_processes(DURATION_S + 30.0, scenario)[name]
+    started_wall = time.time()
+    procs[name] = subprocess.Popen(command, env=env, stdout=log.open("w"),
+                                   stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    return killed_at, started_wall
+
+
 def stop_processes(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:
     """SIGINT every live process; its exit status (None: killed after 15 s)."""
     for p in procs.values():
