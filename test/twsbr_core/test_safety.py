@@ -147,11 +147,25 @@ def test_supervisor_latches_on_a_sample_time_gap_and_on_the_wall_clock():
     assert sup.latch.reason == "stale_estimate"
     ok, message = sup.reset(now=200.0)
     assert ok and "stale_estimate" in message and not sup.latch.active
-    assert not sup.check_clock(300.0)  # re-armed by the next sample, as at start-up
+    assert not sup.check_clock(300.0)  # re-armed by the next samples, as at start-up
     assert sup.on_sample(5.0, 0.0, now=300.0)  # no gap check across the reset either
+    assert sup.on_sample(5.005, 0.0, now=300.005)
     assert not sup.check_clock(300.5)
-    assert sup.check_clock(300.51)  # nothing for 0.51 s of wall time
-    assert not sup.on_sample(5.005, 0.0, now=300.6)  # stays latched: no implicit resume
+    assert sup.check_clock(300.51)  # nothing for 0.505 s of wall time
+    assert not sup.on_sample(5.01, 0.0, now=300.6)  # stays latched: no implicit resume
+
+
+def test_supervisor_wall_clock_check_waits_while_the_driver_primes_its_first_sample():
+    """A driver republishes sample 0 (plant held) until its own links match: however long
+    that takes, the wall-clock check arms only once the samples advance."""
+    sup = TorqueSupervisor(estimate_timeout=0.5, fall_pitch=1.0)
+    assert sup.on_sample(0.0, 0.1, now=100.0)
+    assert not sup.check_clock(102.0) and not sup.latch.active  # waited 2 s on sample 0
+    assert sup.on_sample(0.0, 0.1, now=102.1)  # a resend of sample 0
+    assert not sup.check_clock(103.0)
+    assert sup.on_sample(0.005, 0.1, now=103.1)  # the plant runs: armed from here on
+    assert not sup.check_clock(103.6)
+    assert sup.check_clock(103.61) and sup.latch.reason == "stale_estimate"
 
 
 def test_supervisor_wall_clock_check_waits_for_the_first_sample():

@@ -23,8 +23,9 @@ the node commands zero torque, when
 
 * the estimate is stale: consecutive control samples more than ``estimate_timeout`` apart
   in sample time (both modes), or, on wall time (realtime) only, no control sample for
-  ``estimate_timeout`` wall seconds after the first one (in lockstep the wall clock says
-  nothing about the data, so that check is off);
+  ``estimate_timeout`` wall seconds once the samples have advanced past the first one (a
+  priming driver repeats its sample 0 and holds its plant meanwhile; in lockstep the wall
+  clock says nothing about the data, so that check is off);
 * an estimate is invalid (non-finite or absurd ``estimated_state`` / ``estimated_slope``);
 * the robot has fallen: |psi-hat| > ``fall_pitch``.
 

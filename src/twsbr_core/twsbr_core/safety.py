@@ -281,7 +281,11 @@ class TorqueSupervisor:
     * ``stale_estimate``: two consecutive control samples more than ``estimate_timeout``
       apart in *sample time* (both modes), or, on wall time only (the caller decides: not in
       lockstep, where the wall clock says nothing about the data), no control sample for
-      ``estimate_timeout`` [s] of the caller's clock since the first one (:meth:`check_clock`);
+      ``estimate_timeout`` [s] of the caller's clock once the samples have advanced past the
+      first one (:meth:`check_clock`). Until then the driver is priming: it republishes its
+      sample 0 and holds its plant until the loop has answered it end to end, however long its
+      own links take to match, so there is no running robot to protect and a latch would only
+      leave the robot on zero torque once it starts;
     * ``invalid_estimate``: a non-finite or absurd estimate (:meth:`invalid`);
     * ``fallen``: |psi-hat| > ``fall_pitch`` [rad].
 
@@ -294,6 +298,7 @@ class TorqueSupervisor:
     last_psi: float = 0.0
     _last_stamp: float | None = None
     _last_clock: float | None = None
+    _first_stamp: float | None = None  # of the first sample since the start or a reset [s]
 
     def on_sample(self, stamp: float, psi: float, now: float) -> bool:
         """A complete control sample (estimate + reference) at ``stamp`` [s] with psi-hat
@@ -301,6 +306,8 @@ class TorqueSupervisor:
         timeout = self.estimate_timeout
         if timeout > 0 and self._last_stamp is not None and stamp - self._last_stamp > timeout:
             self.latch.trip("stale_estimate")
+        if self._first_stamp is None:
+            self._first_stamp = stamp
         self._last_stamp = stamp
         self._last_clock = now
         self.last_psi = psi
@@ -313,9 +320,12 @@ class TorqueSupervisor:
         self.latch.trip("invalid_estimate")
 
     def check_clock(self, now: float) -> bool:
-        """Wall-time staleness at ``now`` [s]; True if this call tripped the latch."""
+        """Wall-time staleness at ``now`` [s]; True if this call tripped the latch. Armed once
+        a sample later than the first one arrived (a priming driver repeats its first)."""
         last = self._last_clock
-        if self.estimate_timeout > 0 and last is not None and now - last > self.estimate_timeout:
+        if last is None or self._last_stamp == self._first_stamp:
+            return False
+        if self.estimate_timeout > 0 and now - last > self.estimate_timeout:
             return self.latch.trip("stale_estimate")
         return False
 
@@ -326,7 +336,7 @@ class TorqueSupervisor:
     def reset(self, now: float) -> tuple[bool, str]:
         """Clear the fault, unless the last estimate still says the robot is down.
 
-        The stale checks start again with the next control sample, as at start-up: until
+        The stale checks start again with the next control samples, as at start-up: until
         then no torque is computed, so the last command (zero, while latched) stands.
         ``now`` [s] is the caller's clock (kept for the interface; nothing is timed from it).
         Returns (success, message) for a ``std_srvs/Trigger`` response.
@@ -339,6 +349,7 @@ class TorqueSupervisor:
         reason = self.latch.reset()
         self._last_stamp = None
         self._last_clock = None
+        self._first_stamp = None
         return True, f"cleared fault: {reason}" if reason else "no fault was latched"
 
 
