@@ -48,6 +48,25 @@ def test_the_gain_places_the_poles_of_the_augmented_error():
     assert np.all(gain[[0, 1, 3, 4, 6, 7, 8, 9], 2] == 0.0)  # no yaw output in x/psi rows
 
 
+def test_the_gain_does_not_hang_on_the_last_bit(monkeypatch):
+    """Two outputs leave the gain free; the design's pick must not move with rounding, or runs
+    differ between CPUs (LAPACK's kernels): A perturbed by about one ulp moves L by < 1e-7."""
+    import scipy.signal
+
+    model = PaperModel()
+    oscillators = DisturbanceModel(**{k: tuple(v) for k, v in SCENARIO_2_MODEL.items()}).oscillators
+    gain = observer_gain(model, oscillators, 10.0)
+    place, rng = scipy.signal.place_poles, np.random.default_rng(7)
+
+    def perturbed(a, b, poles, **kw):
+        return place(a * (1.0 + 2e-16 * rng.standard_normal(a.shape)), b, poles, **kw)
+
+    monkeypatch.setattr(scipy.signal, "place_poles", perturbed)
+    for _ in range(3):
+        moved = observer_gain(model, oscillators, 10.0)
+        assert np.max(np.abs(moved - gain)) < 1e-7 * np.max(np.abs(gain))
+
+
 @pytest.mark.parametrize(
     ("values", "message"),
     [

@@ -33,6 +33,9 @@ DURATION_S = 5.0
 #: Columns that must equal the offline run, as in test_graph.py.
 PARITY_COLUMNS = [c for c in COLUMNS if c not in ('s_2',)]
 SCENE_RATE_HZ = 50.0
+#: Latest sample stamp [ns] by which the bridge, started before the graph, receives every
+#: signal (its subscriptions matched with the new processes' publishers).
+JOIN_WITHIN_NS = 1_000_000_000
 #: (channel, field, timeseries column) of the signals checked value by value.
 SIGNAL_COLUMNS = [
     (channels.PITCH, 'value', 'psi'),
@@ -149,21 +152,27 @@ def test_bridge_streams_scene_signals_and_markers(
     stamps = [round(t * 1e9) for t in series['t']]
     row_of = {ns: i for i, ns in enumerate(stamps)}
 
-    # Every signal at the control rate: every sample stamp once (sample 0 may be repeated
-    # by the start-up handshake), with the value the graph published.
+    # The bridge joins the graph when DDS has matched its subscriptions with the new
+    # processes' publishers: the graph does not wait for a viewer, so on a loaded machine the
+    # first tenths of a second can pass first (a CI run: 0.16 s). From then on: every signal
+    # at the control rate, every sample stamp once (sample 0 may be repeated by the start-up
+    # handshake), with the value the graph published.
+    joined = max(min(t for t, _ in client.topics[s.topic].json()) for s, _, _ in SIGNAL_COLUMNS)
+    assert joined <= JOIN_WITHIN_NS, joined
+    since = [ns for ns in stamps if ns >= joined]
     counts = {}
     for signal_, field, column in SIGNAL_COLUMNS:
         received = client.topics[signal_.topic]
         assert received.channel['encoding'] == 'json'
         assert json.loads(received.channel['schema'])['properties'].keys() >= {field}
         messages = received.json()
-        counts[signal_.topic] = len(messages)
-        assert {t for t, _ in messages} == set(stamps), signal_.topic
+        counts[signal_.topic] = sum(t >= joined for t, _ in messages)
+        assert {t for t, _ in messages if t >= joined} == set(since), signal_.topic
         for log_time, msg in messages:
             assert msg['timestamp']['sec'] * 10**9 + msg['timestamp']['nsec'] == log_time
             want = series[column][row_of[log_time]]
             assert msg[field] == pytest.approx(want, rel=0, abs=1e-12), (signal_.topic, log_time)
-    assert all(samples <= n <= samples + 20 for n in counts.values()), counts
+    assert all(len(since) <= n <= len(since) + 20 for n in counts.values()), counts
 
     # The scene: once per 1/SCENE_RATE_HZ of sample time; its body drawn at the true pitch
     # of that sample and the ghost at the pitch estimate of the same sample.
@@ -173,10 +182,15 @@ def test_bridge_streams_scene_signals_and_markers(
         first_in_period.setdefault(ns // period_ns, ns)
     scene_stamps = sorted(first_in_period.values())
     assert len(scene_stamps) == int(DURATION_S * SCENE_RATE_HZ) + 1
+
+    def after_joining(log_times: list[int]) -> list[int]:  # the periods after the join's
+        return [ns for ns in log_times if ns // period_ns > joined // period_ns]
+
     scene = client.topics[channels.SCENE]
     assert scene.channel['schemaName'] == 'foxglove.SceneUpdate'
-    assert scene.log_times() == scene_stamps
-    assert client.topics[channels.TRANSFORMS].log_times() == scene_stamps
+    assert after_joining(scene.log_times()) == after_joining(scene_stamps)
+    assert after_joining(client.topics[channels.TRANSFORMS].log_times()) == after_joining(
+        scene_stamps)
     update_cls = protobuf_class(scene.channel)
     psi, psi_hat = series['psi'], series['psi_hat']
     for log_time, payload in scene.messages:
@@ -194,7 +208,7 @@ def test_bridge_streams_scene_signals_and_markers(
     arrays = listener.arrays
     marker_stamps = [a.markers[0].header.stamp.sec * 10**9 + a.markers[0].header.stamp.nanosec
                      for a in arrays]
-    assert marker_stamps == scene_stamps
+    assert after_joining(marker_stamps) == after_joining(scene_stamps)
     for array, log_time in zip(arrays, marker_stamps, strict=True):
         assert array.markers[0].action == Marker.DELETEALL
         assert {m.ns for m in array.markers[1:]} <= set(ENTITY_IDS)
@@ -204,7 +218,7 @@ def test_bridge_streams_scene_signals_and_markers(
         assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi[row_of[log_time]], abs=1e-9)
     print(f'samples {samples}; messages per channel: {counts}; scenes {len(scene.messages)}; '
           f'marker arrays {len(arrays)}')
-    assert f'{channels.SCENE} {len(scene_stamps)}' in err
+    assert f'{channels.SCENE} {len(scene.messages)}' in err
 
 
 def free_port() -> int:

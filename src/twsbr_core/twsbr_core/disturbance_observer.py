@@ -164,6 +164,12 @@ def observer_gain(
 
     Dual pole placement (``scipy.signal.place_poles``) on the x/psi block (2 outputs) and on
     the delta block (1 output); L has no entries between the blocks.
+
+    With two outputs the gain is not unique: the method picks one, and the run is only as
+    reproducible as that pick. ``KNV0`` moves by about 1e-10 (relative) for a perturbation of
+    A in the last bit, ``YT`` by up to 60 %, so with YT the closed loop differed between CPUs
+    (LAPACK's per-CPU kernels: max |x - x_r| 0.048 against 0.044 m on scenario 2); with
+    KNV0 the runs agree to far below the printed digits.
     """
     from scipy.signal import place_poles  # slow to import: only when this observer is built
 
@@ -175,9 +181,10 @@ def observer_gain(
         for row, out in enumerate(outputs):
             c_sub[row, states.index(out)] = 1.0
         with warnings.catch_warnings():
-            # YT stops iterating on the robustness of the eigenvectors; the poles are exact.
+            # KNV0 stops iterating on the robustness of the eigenvectors; the poles are exact.
             warnings.simplefilter("ignore", UserWarning)
-            placed = place_poles(sub.T, c_sub.T, design_poles(len(states), theta), method="YT")
+            placed = place_poles(sub.T, c_sub.T, design_poles(len(states), theta),
+                                 method="KNV0")  # fmt: skip
         gain[np.ix_(states, outputs)] = placed.gain_matrix.T
     return gain
 

@@ -272,12 +272,14 @@ def _scenario_2_section() -> tuple[list[str], dict[tuple[str, str, str], Simulat
         "disturbance model.",
         "On the printed model with the known frequencies it balances and keeps x within the "
         f"bound, and the slope error is within {SCENARIO_1_BOUNDS.alpha_error_rad:g} rad",
-        f"2 s after the ramp except for {paper_n} single samples (t = {times} s, up to "
+        f"2 s after the ramp except for {paper_n} single "
+        f"{'sample' if paper_n == 1 else 'samples'} (t = {times} s, up to "
         f"{paper_max:.4f} rad);",
         "the bound (within it from then on) reads them as a settle time of "
-        f"{_fmt(result_metrics(paper_aware)['alpha_settle_s'], 2)} s; with the estimated "
-        f"ones it {'passes' if est_passed else 'fails'}: the margin is that thin. Measured, not "
-        "analysed further.",
+        f"{_fmt(result_metrics(paper_aware)['alpha_settle_s'], 2)} s; "
+        + ("with the estimated ones it passes: the margin is that thin." if est_passed else
+           "with the estimated ones likewise.")
+        + " Measured, not analysed further.",
         "Scenario 1's disturbances are pi times faster (3 pi, 2 pi, 5 pi rad/s, at or above the "
         "observer's",
         f"poles): the injection gain grows to {s1_gain:.3g} (largest entry of L; "

@@ -519,11 +519,14 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
             time.sleep(1.0)  # unmatched (not measured)
             window('tools', plan.tools_s)
             start = now()
+            # The interval the link was certainly down: from the down command's return to the
+            # up command's start (the link comes up inside that command, and on a loaded
+            # machine `ip` may return tens of milliseconds later).
             bed.set_link(False)
             down = now()
             time.sleep(plan.link_down_s)
-            bed.set_link(True)
             link_down = (down, now())
+            bed.set_link(True)
             time.sleep(plan.after_link_s)
             windows.append(Window('link', start, now()))
             # Every process of the bed, while all are still running.
