@@ -166,7 +166,7 @@ def observer_gain(
     the delta block (1 output); L has no entries between the blocks.
 
     With two outputs the gain is not unique: the method picks one, and the run is only as
-    reproducible as that pick. ``KNV0`` moves by about 1e-10 (relative) for a perturbation of
+    reproducible as that pick. ``KNV0`` moves by a few 1e-9 (relative) for a perturbation of
     A in the last bit, ``YT`` by up to 60 %, so with YT the closed loop differed between CPUs
     (LAPACK's per-CPU kernels: max |x - x_r| 0.048 against 0.044 m on scenario 2); with
     KNV0 the runs agree to far below the printed digits.
