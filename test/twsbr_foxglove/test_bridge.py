@@ -29,13 +29,16 @@ from twsbr_offline.simulation import simulate
 from twsbr_testing.foxglove_ws_client import SUBPROTOCOL, FoxgloveClient, protobuf_class
 from twsbr_testing.paths import README
 
-DURATION_S = 5.0
+DURATION_S = 8.0
 #: Columns that must equal the offline run, as in test_graph.py.
 PARITY_COLUMNS = [c for c in COLUMNS if c not in ('s_2',)]
 SCENE_RATE_HZ = 50.0
 #: Latest sample stamp [ns] by which the bridge, started before the graph, receives every
-#: signal (its subscriptions matched with the new processes' publishers).
-JOIN_WITHIN_NS = 1_000_000_000
+#: signal (its subscriptions matched with the new processes' publishers): half the run. The
+#: lockstep graph runs at about 1000 samples per second and does not wait for a viewer, so this
+#: is DDS discovery's wall time under the start-up load of five new processes (0.16 s of
+#: samples in one CI run, 2.78 s in another).
+JOIN_WITHIN_NS = round(DURATION_S / 2 * 1e9)
 #: (channel, field, timeseries column) of the signals checked value by value.
 SIGNAL_COLUMNS = [
     (channels.PITCH, 'value', 'psi'),
@@ -153,8 +156,8 @@ def test_bridge_streams_scene_signals_and_markers(
     row_of = {ns: i for i, ns in enumerate(stamps)}
 
     # The bridge joins the graph when DDS has matched its subscriptions with the new
-    # processes' publishers: the graph does not wait for a viewer, so on a loaded machine the
-    # first tenths of a second can pass first (a CI run: 0.16 s). From then on: every signal
+    # processes' publishers: the graph does not wait for a viewer, so on a loaded machine
+    # seconds of samples can pass first (JOIN_WITHIN_NS). From then on: every signal
     # at the control rate, every sample stamp once (sample 0 may be repeated by the start-up
     # handshake), with the value the graph published.
     joined = max(min(t for t, _ in client.topics[s.topic].json()) for s, _, _ in SIGNAL_COLUMNS)
@@ -295,7 +298,7 @@ def test_readme_live_view_numbers_are_the_code_s() -> None:
         f'keep-last** {DATA_QOS.depth}',
         f'at most {foxglove_out.BACKLOG:,} messages per'.replace(',', ' '),
         f'`robot_markers` is reliable, keep-last {bridge.MARKER_QOS.depth}.',
-        f'runs a {DURATION_S:g} s lockstep graph',
+        f'runs an {DURATION_S:g} s lockstep graph',
         f'`foxglove.sdk.v1` of foxglove-sdk {sdk})',
         'half a second of sample time late' if MAX_WAIT_NS == 500_000_000 else '(MAX_WAIT_NS)',
     ):
