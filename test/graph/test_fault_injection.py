@@ -6,7 +6,8 @@ simulator and the observer (or on every input topic), then checks that no node c
 is alive at the end and exits 0 on SIGINT, no traceback), that the torque the plant was
 driven with never exceeded the limit, what the robot did (kept balancing, or stopped safely
 with the controller's fault latched), and that the nodes counted what they rejected. The
-README's fault table summarises these runs.
+README's fault table summarises these runs. A run that fails while the machine itself
+stalled is run once more (``rerun_after_machine_stall``); any other failure fails.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from twsbr_testing.fault_harness import (
     RunResult,
     assert_balanced,
     assert_no_crash_and_torque_limited,
+    rerun_after_machine_stall,
     run_graph,
 )
 from twsbr_testing.start_order import representative_orders, run_order
@@ -170,6 +172,7 @@ def run(name: str, ros_env: dict[str, str], tmp_path: Path, fault: Fault, **kw: 
     return result
 
 
+@rerun_after_machine_stall
 def test_random_measurement_dropouts_10_percent(ros_env, tmp_path):
     result = run("dropout 10%", ros_env, tmp_path, RandomDropout(0.10))
     assert_balanced(result)
@@ -178,6 +181,7 @@ def test_random_measurement_dropouts_10_percent(ros_env, tmp_path):
     assert 40 <= int(observer["missing_samples"]) <= 200, observer
 
 
+@rerun_after_machine_stall
 def test_measurement_dropout_bursts_of_50_ms(ros_env, tmp_path):
     result = run("dropout bursts", ros_env, tmp_path, BurstDropout())
     assert_balanced(result)
@@ -185,12 +189,14 @@ def test_measurement_dropout_bursts_of_50_ms(ros_env, tmp_path):
     assert int(observer["dropouts"]) >= 4 and int(observer["missing_samples"]) >= 40, observer
 
 
+@rerun_after_machine_stall
 def test_nan_bursts_are_rejected_and_the_robot_balances(ros_env, tmp_path):
     result = run("NaN bursts", ros_env, tmp_path, NanBurst())
     assert_balanced(result)
     assert result.rejected("twsbr_observer")["measured_positions:non_finite"] >= 40
 
 
+@rerun_after_machine_stall
 def test_duplicated_and_reordered_measurements(ros_env, tmp_path):
     result = run("duplicate+reorder", ros_env, tmp_path, DuplicateAndReorder())
     assert_balanced(result)
@@ -199,11 +205,13 @@ def test_duplicated_and_reordered_measurements(ros_env, tmp_path):
     assert result.rejected("twsbr_observer")["measured_positions:stamp_order"] >= 400
 
 
+@rerun_after_machine_stall
 def test_delayed_measurements(ros_env, tmp_path):
     result = run("delayed 0-20 ms", ros_env, tmp_path, Delayed())
     assert_balanced(result)
 
 
+@rerun_after_machine_stall
 def test_paper_scenario_1s_own_start_balances_in_real_time(ros_env, tmp_path):
     """No fault, from psi(0) = 0.5 rad with the paper's initial estimate (shipped scenario):
     the primed start-up and the default law recover and balance (at about half the torque
@@ -215,6 +223,7 @@ def test_paper_scenario_1s_own_start_balances_in_real_time(ros_env, tmp_path):
     assert_balanced(result)
 
 
+@rerun_after_machine_stall
 def test_wrong_length_messages_on_every_input_topic(ros_env, tmp_path):
     result = run("wrong length", ros_env, tmp_path, WrongLength())
     assert_balanced(result)
@@ -230,6 +239,7 @@ def test_wrong_length_messages_on_every_input_topic(ros_env, tmp_path):
         assert result.rejected(node).get(f"{topic}:length", 0) >= 100, (node, topic)
 
 
+@rerun_after_machine_stall
 def test_garbage_flood_on_every_input_topic(ros_env, tmp_path):
     """A process publishes malformed messages on all six input topics, 10 kHz target each."""
 
@@ -263,6 +273,7 @@ START_DURATION_S = 3.0
 
 
 @pytest.mark.parametrize("order", representative_orders(), ids="-".join)
+@rerun_after_machine_stall
 def test_every_start_order_balances_from_the_first_step(ros_env, tmp_path, order):
     """Whatever the order, the simulator holds the robot (sample 0 republished, not
     integrated) until the loop has answered sample 0; its first step [t_0, t_1] is

@@ -3,6 +3,7 @@
 * the adapter's kinematics on their own (wheel angles + pitch -> x, psi, delta; REP 103
   quaternion -> pitch; torque -> joint effort signs);
 * the MuJoCo robot against the project's derived model, open loop (same physics);
+* the scenario device settings it does not model, refused by name;
 * the graph (observer, reference, controller) + adapter + MuJoCo plant as processes in
   lockstep at 200 Hz: balances from 0.2 rad, tracks a 1 m move, holds on a 5 degree slope
   that appears at t = 10 s, alpha-hat within 0.01 rad of the slope 3 s after it appears.
@@ -14,9 +15,17 @@ import math
 
 import pytest
 
+from twsbr_core.devices import ActuatorConfig, SensorConfig
 from twsbr_core.models import make_model
+from twsbr_core.params import ConfigError
 from twsbr_core.plant import PlantSimulator, SlopeProfile
-from twsbr_mujoco.model import MujocoConfig, MujocoRobot, build_mjcf
+from twsbr_mujoco.model import (
+    UNMODELLED_DEVICES,
+    MujocoConfig,
+    MujocoRobot,
+    build_mjcf,
+    check_devices,
+)
 from twsbr_ros2_control.kinematics import (
     quaternion_to_pitch,
 )
@@ -65,3 +74,18 @@ def test_tilted_gravity_is_a_slope_and_the_imu_sees_it() -> None:
     assert robot.sample().linear_acceleration == pytest.approx((0.0, 0.0, 9.8), abs=1e-3)
     # Wheel inertia as Table 1 (J_r about the axle), transverse J_r / 2 (triangle inequality).
     assert '0.05 0.1 0.05' in build_mjcf()
+
+
+# ----------------------------------------------------------------------------------------
+# Scenario device settings the MuJoCo robot does not model are refused, never ignored.
+@pytest.mark.parametrize(('section', 'name'), UNMODELLED_DEVICES)
+def test_each_unmodelled_device_setting_is_refused_by_name(section: str, name: str) -> None:
+    value = 4096 if name == 'encoder_resolution' else 0.01
+    actuator = ActuatorConfig(**({name: value} if section == 'actuator' else {}))
+    sensors = SensorConfig(**({name: value} if section == 'sensors' else {}))
+    with pytest.raises(ConfigError, match=rf'does not model {section}\.{name} = {value:g}: '):
+        check_devices(actuator, sensors)
+
+
+def test_the_defaults_and_a_torque_limit_are_accepted() -> None:
+    check_devices(ActuatorConfig(torque_limit=10.0), SensorConfig())

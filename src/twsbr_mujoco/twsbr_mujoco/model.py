@@ -54,7 +54,31 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twsbr_core.params import TABLE_1, RobotParameters
+from twsbr_core.devices import ActuatorConfig, SensorConfig
+from twsbr_core.params import TABLE_1, ConfigError, RobotParameters
+
+#: The scenario's device settings the MuJoCo robot does not model, (section, field): its
+#: motors apply each command at once, exactly, at any speed; its joint angles and IMU are
+#: exact and sampled on time. Each must keep its default 0 (:func:`check_devices`).
+UNMODELLED_DEVICES = (
+    ('actuator', 'delay'), ('actuator', 'time_constant'), ('actuator', 'no_load_speed'),
+    ('sensors', 'encoder_resolution'), ('sensors', 'pitch_noise_std'),
+    ('sensors', 'pitch_bias'), ('sensors', 'sample_jitter_std'),
+)
+
+
+def check_devices(actuator: ActuatorConfig, sensors: SensorConfig) -> None:
+    """Refuse (:class:`ConfigError`, one line naming each) device settings of a scenario
+    that the MuJoCo robot would otherwise ignore (:data:`UNMODELLED_DEVICES`); the per-wheel
+    ``actuator.torque_limit`` is modelled (:attr:`MujocoConfig.effort_limit`)."""
+    sections = {'actuator': actuator, 'sensors': sensors}
+    ignored = [f'{section}.{name} = {getattr(sections[section], name):g}'
+               for section, name in UNMODELLED_DEVICES if getattr(sections[section], name) != 0]
+    if ignored:
+        raise ConfigError(f'the MuJoCo plant does not model {", ".join(ignored)}: set '
+                          f'{"it" if len(ignored) == 1 else "them"} to 0 or run the model '
+                          f'simulator (twsbr_sim)')
+
 
 #: Default names of the wheel joints (the project's ros2_control joint names).
 DEFAULT_WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')

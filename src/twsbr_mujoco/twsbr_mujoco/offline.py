@@ -17,13 +17,14 @@ import time
 from collections.abc import Sequence
 
 from twsbr_core.loop import ClosedLoop
+from twsbr_core.params import ConfigError
 from twsbr_core.plant import SlopeProfile
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_offline.metrics import result_metrics
 from twsbr_offline.simulation import SimulationResult
 from twsbr_ros2_control.kinematics import Odometry, WheelGeometry
 
-from .model import MujocoConfig, MujocoRobot, Sample
+from .model import MujocoConfig, MujocoRobot, Sample, check_devices
 
 
 class MujocoPlant:
@@ -70,9 +71,16 @@ class MujocoPlant:
 
 
 def simulate_mujoco(scenario: Scenario, config: MujocoConfig | None = None) -> SimulationResult:
-    """Run ``scenario`` on the MuJoCo robot (disturbance and noise are not simulated)."""
+    """Run ``scenario`` on the MuJoCo robot (disturbance and noise are not simulated; device
+    settings it does not model are refused: :func:`~twsbr_mujoco.model.check_devices`).
+
+    Without ``config``: the scenario's plant step, and its ``actuator.torque_limit`` as the
+    actuators' clamp (as ``mujoco_plant_node``).
+    """
     start = time.perf_counter()
-    config = config or MujocoConfig(timestep=scenario.plant_step)
+    check_devices(scenario.actuator, scenario.sensors)
+    config = config or MujocoConfig(timestep=scenario.plant_step,
+                                    effort_limit=scenario.actuator.torque_limit or 0.0)
     robot = MujocoRobot(scenario.true_robot, config)
     robot.reset(scenario.initial_state, scenario.slope(0.0))
     odometry = Odometry(
@@ -92,8 +100,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='shipped scenario name or YAML file (default: %(default)s)')
     parser.add_argument('--duration', type=float, help='run length [s] (default: scenario)')
     args = parser.parse_args(argv)
-    scenario = load_scenario(args.scenario).with_overrides(duration=args.duration)
-    print(json.dumps(result_metrics(simulate_mujoco(scenario)), indent=2))
+    try:
+        scenario = load_scenario(args.scenario).with_overrides(duration=args.duration)
+        result = simulate_mujoco(scenario)
+    except ConfigError as exc:  # a bad scenario, or one the MuJoCo plant cannot run
+        parser.exit(2, f'{parser.prog}: error: {" ".join(str(exc).split())}\n')
+    print(json.dumps(result_metrics(result), indent=2))
     return 0
 
 

@@ -41,7 +41,10 @@ end of the run: :mod:`twsbr_common.driver_logic`), with unstamped commands. Mode
 
 The run ends at the scenario duration or when |psi| > ``FALL_PITCH`` (exit status 0).
 Scenario disturbances and measurement noise are not simulated (the plant's own physics is
-the perturbation); the slope profile, initial state, duration and rate are the scenario's.
+the perturbation); the slope profile, initial state, duration and rate are the scenario's. A
+scenario's actuator delay, lag or torque-speed curve and its sensor models are not modelled
+either: the node refuses to start with one of them set
+(:func:`~twsbr_mujoco.model.check_devices`, exit status 2).
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ from twsbr_core.loop import FALL_PITCH
 from twsbr_core.params import ConfigError
 from twsbr_core.timebase import period_ns, sample_count
 
-from .model import MujocoConfig, MujocoRobot
+from .model import MujocoConfig, MujocoRobot, check_devices
 
 #: The tunables this node uses (twsbr_core.tunables): its ROS parameters. The scenario gives
 #: the slope profile and the initial state (its disturbances and noise are not simulated).
@@ -99,6 +102,7 @@ class MujocoPlantNode(PlantDriver):
         names = (self.wheel_joints[left], self.wheel_joints[right])
         self._command_slots = (command_joints.index(names[0]), command_joints.index(names[1]))
         self.scenario = sc = params.scenario
+        check_devices(sc.actuator, sc.sensors)
         state = list(sc.initial_state)
         self.slope = sc.slope
         config = MujocoConfig(
