@@ -35,9 +35,9 @@ from twsbr_testing.fault_harness import (
     RunResult,
     assert_balanced,
     assert_no_crash_and_torque_limited,
-    rerun_after_machine_stall,
     run_graph,
 )
+from twsbr_testing.stalls import rerun_after_machine_stall
 from twsbr_testing.start_order import representative_orders, run_order
 
 pytestmark = pytest.mark.ros

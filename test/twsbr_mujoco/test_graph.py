@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -29,6 +30,7 @@ from twsbr_core.scenario import load_scenario
 from twsbr_mujoco.graph import ACCEPTANCE_SCENARIO, config_file, node_commands
 from twsbr_mujoco.model import MujocoConfig
 from twsbr_mujoco.offline import simulate_mujoco
+from twsbr_testing.stalls import rerun_after_machine_stall
 
 # ----------------------------------------------------------------------------------------
 # The graph on the MuJoCo plant.
@@ -180,12 +182,18 @@ def test_graph_balances_moves_and_holds_the_slope_on_mujoco(
 
 
 @pytest.mark.ros
+@rerun_after_machine_stall
 def test_graph_balances_on_mujoco_in_real_time(ros_env: dict[str, str], tmp_path: Path) -> None:
     """Wall-clock timer, zero-order hold, and the adapter's real-robot pairing (latest IMU).
 
     From the acceptance scenario's 0.2 rad lean, with the default (robust) law: the first
     swing asks for about 90 N m, and with wall-clock latency the coupled law's recovery
     diverged in about one run in five on the 2-core VM (it ran from 0.05 rad until then).
+
+    A failed run is run once more only when the machine stalled for 0.2 s meanwhile
+    (:func:`~twsbr_testing.stalls.rerun_after_machine_stall`): the adapter's command watchdog
+    (0.2 s) then commands zero effort, as designed. A clean-clone CI run applied zero torque on
+    the single step at 0.075 s, torque before and after it: that watchdog's signature.
     """
     data = yaml.safe_load(config_file(ACCEPTANCE_SCENARIO).read_text())
     data['control']['law'] = REALTIME_LAW
@@ -198,11 +206,19 @@ def test_graph_balances_on_mujoco_in_real_time(ros_env: dict[str, str], tmp_path
     plant_log = (tmp_path / 'sim.log').read_text()
     assert 'end of scenario: 1201 samples' in plant_log and 'fell' not in plant_log, logs_text
     # The plant started on the loop's torque: its first step [t_0, t_1] got the controller's
-    # command for sample 0 (through the adapter's start-up gate), never zero.
-    assert applied[0, 0] == 0.0, applied[:3]
+    # command for sample 0 (through the adapter's start-up gate), never zero. The plant says
+    # so itself: ground_truth/effort has no start-up barrier, and in a clean-clone CI run the
+    # recorder here was matched only from the step at 0.07 s.
+    started = re.search(r'starting the wall clock, holding \(C_L, C_R\) = \((\S+), (\S+)\)',
+                        plant_log)
+    assert started, logs_text
     c_psi, c_delta = series['c_psi'][0], series['c_delta'][0]
-    np.testing.assert_allclose(applied[0, 1:], [c_psi - c_delta, c_psi + c_delta], atol=1e-9)
-    assert np.all(np.abs(applied[:40, 1:]).max(axis=1) > 1e-6), applied[:40]  # first 0.2 s
+    np.testing.assert_allclose([float(started[1]), float(started[2])],
+                               [c_psi - c_delta, c_psi + c_delta], rtol=0, atol=1e-6)
+    # Torque on every step of the first 0.2 s the recorder heard (at least half of them).
+    first = applied[applied[:, 0] < 0.2]
+    assert len(first) >= 20, applied[:3]
+    assert np.all(np.abs(first[:, 1:]).max(axis=1) > 1e-6), f'{first}\n{logs_text}'
     # The in-process recorder may miss samples on a loaded machine (real time, keep-last 100).
     psi = series['psi'][np.isfinite(series['psi'])]
     assert len(psi) > 0.5 * 6.0 * 200, logs_text

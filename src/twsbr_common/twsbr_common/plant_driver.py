@@ -306,15 +306,19 @@ class PlantDriver(Node):
 
     def _start_clock(self) -> None:
         """Real time: the loop answered sample 0; integrate from now on the wall clock."""
-        if self.settings.wait_for_graph:
-            self.get_logger().info(
-                'loop closed (control_effort for sample 0 came back, then a command): '
-                'starting the wall clock')
         if self._answer_sub is not None:
             self.destroy_subscription(self._answer_sub)
             self._answer_sub = None
         if self.logic.command is not None:
             self.held = self.logic.command
+        if self.settings.wait_for_graph:
+            c_left, c_right = self.wheel_torques(self.held)
+            # The torque the first step is integrated with, from the plant itself: a recorder
+            # of ground_truth/effort may be matched a few steps late (volatile, no barrier).
+            self.get_logger().info(
+                'loop closed (control_effort for sample 0 came back, then a command): '
+                f'starting the wall clock, holding (C_L, C_R) = ({c_left:.9g}, {c_right:.9g}) '
+                'N m')
         self._watchdog.cancel()
         self._wall_start = time.monotonic()
         self._tick = self.create_timer(self.period, self._on_tick)

@@ -13,7 +13,6 @@ input topic of the graph at a target rate and prints the rates it achieved as JS
 from __future__ import annotations
 
 import argparse
-import functools
 import heapq
 import json
 import math
@@ -56,60 +55,7 @@ DURATION_S = 5.0
 #: |psi| > 1 rad).
 BALANCED_PSI = 0.25
 
-#: A sleeping thread of the test process that wakes this much later than asked [s] means the
-#: machine stalled (every process of the graph with it): nothing a node does can make a 5 ms
-#: sleep in another process overrun by a fifth of a second on an otherwise idle machine.
-MACHINE_STALL_S = 0.2
-
 Publish = Callable[[JointState], None]
-
-
-class StallWatch:
-    """The machine's worst stall during a ``with`` block: a thread sleeps ``period`` [s] in a
-    loop and keeps the largest overrun of its wake-up [s] (:attr:`worst`)."""
-
-    def __init__(self, period: float = 0.005) -> None:
-        self.period = period
-        self.worst = 0.0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._watch, daemon=True)
-
-    def _watch(self) -> None:
-        while not self._stop.is_set():
-            start = time.monotonic()
-            time.sleep(self.period)
-            self.worst = max(self.worst, time.monotonic() - start - self.period)
-
-    def __enter__(self) -> StallWatch:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join(timeout=1.0)
-
-
-def rerun_after_machine_stall(test: Callable[..., None]) -> Callable[..., None]:
-    """Run a real-time test once more when it failed while the machine stalled for at least
-    :data:`MACHINE_STALL_S` (:class:`StallWatch`); all its claims must hold on that run. A
-    failure without such a stall fails at once. (A clean-clone CI run: two fault runs fell
-    within a minute of each other on an otherwise green suite.)"""
-
-    @functools.wraps(test)
-    def attempt(*args: Any, **kwargs: Any) -> None:
-        with StallWatch() as stalls:
-            try:
-                test(*args, **kwargs)
-                return
-            except AssertionError as failure:
-                print(f'\n[machine] worst stall of a 5 ms sleep: {stalls.worst:.3f} s')
-                if stalls.worst < MACHINE_STALL_S:
-                    raise
-                print(f'the machine stalled for {stalls.worst:.3f} s during a failed run '
-                      f'({str(failure)[:300]}); running it once more')
-        test(*args, **kwargs)
-
-    return attempt
 
 
 class Fault:

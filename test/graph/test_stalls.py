@@ -1,4 +1,4 @@
-"""twsbr_testing.fault_harness.rerun_after_machine_stall: a failed real-time run is run once
+"""twsbr_testing.stalls.rerun_after_machine_stall: a failed real-time run is run once
 more only when the machine itself stalled meanwhile (here: the test process stopped with
 SIGSTOP for 0.4 s, as a descheduled VM stops every process)."""
 
@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 
-from twsbr_testing.fault_harness import MACHINE_STALL_S, StallWatch, rerun_after_machine_stall
+from twsbr_testing.stalls import MACHINE_STALL_S, StallWatch, rerun_after_machine_stall
 
 STOPPED_S = 0.4
 

@@ -1,0 +1,67 @@
+"""Machine stalls: whether a failed real-time test ran while the whole machine stood still.
+
+On a shared 2-core VM every process of a graph can be descheduled at once for a fifth of a
+second or more; a real-time run then fails for reasons no node controls (its watchdogs fire
+as designed). :func:`rerun_after_machine_stall` runs such a test once more, and only then.
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+#: A sleeping thread of the test process that wakes this much later than asked [s] means the
+#: machine stalled (every process of the graph with it): nothing a node does can make a 5 ms
+#: sleep in another process overrun by a fifth of a second on an otherwise idle machine.
+MACHINE_STALL_S = 0.2
+
+
+class StallWatch:
+    """The machine's worst stall during a ``with`` block: a thread sleeps ``period`` [s] in a
+    loop and keeps the largest overrun of its wake-up [s] (:attr:`worst`)."""
+
+    def __init__(self, period: float = 0.005) -> None:
+        self.period = period
+        self.worst = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+
+    def _watch(self) -> None:
+        while not self._stop.is_set():
+            start = time.monotonic()
+            time.sleep(self.period)
+            self.worst = max(self.worst, time.monotonic() - start - self.period)
+
+    def __enter__(self) -> StallWatch:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+
+
+def rerun_after_machine_stall(test: Callable[..., None]) -> Callable[..., None]:
+    """Run a real-time test once more when it failed while the machine stalled for at least
+    :data:`MACHINE_STALL_S` (:class:`StallWatch`); all its claims must hold on that run. A
+    failure without such a stall fails at once. (A clean-clone CI run: two fault runs fell
+    within a minute of each other on an otherwise green suite.)"""
+
+    @functools.wraps(test)
+    def attempt(*args: Any, **kwargs: Any) -> None:
+        with StallWatch() as stalls:
+            try:
+                test(*args, **kwargs)
+                return
+            except AssertionError as failure:
+                print(f'\n[machine] worst stall of a 5 ms sleep: {stalls.worst:.3f} s')
+                if stalls.worst < MACHINE_STALL_S:
+                    raise
+                print(f'the machine stalled for {stalls.worst:.3f} s during a failed run '
+                      f'({str(failure)[:300]}); running it once more')
+        test(*args, **kwargs)
+
+    return attempt
