@@ -107,3 +107,41 @@ def test_programs_refuse_a_bad_start_in_one_line(
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and message in err, err
     assert not (tmp_path / 'bag').exists()
+
+
+def test_a_node_prints_its_threads_stacks_on_sigusr1_and_runs_on(
+    ros_env: dict[str, str], context: Context, tmp_path,  # noqa: ANN001
+) -> None:
+    """``kill -USR1`` on a node that does not stop says where each thread is; the node runs
+    on, and still exits 0 on SIGINT."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import rclpy
+
+    err = tmp_path / 'reference.err'
+    with open(err, 'w') as sink:
+        proc = subprocess.Popen([sys.executable, '-m', 'twsbr_reference.reference_node'],
+                                env=ros_env, stdout=sink, stderr=subprocess.STDOUT)
+    try:
+        probe = rclpy.create_node('stack_probe', context=context)
+        deadline = time.monotonic() + 30.0
+        while 'twsbr_reference' not in probe.get_node_names() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        # The node is in the graph from its constructor on: ask until it is spinning.
+        deadline = time.monotonic() + 20.0
+        while 'spin_until' not in err.read_text() and time.monotonic() < deadline:
+            assert proc.poll() is None, err.read_text()
+            proc.send_signal(signal.SIGUSR1)
+            time.sleep(0.5)
+        text = err.read_text()
+        assert 'most recent call first' in text and 'spin_until' in text, text
+        assert proc.poll() is None, text
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=15) == 0, err.read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

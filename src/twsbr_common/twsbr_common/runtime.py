@@ -13,6 +13,9 @@ QoS of the graph (see the package README / report):
 A node waits at exit until its reliable subscribers acknowledged what it published
 (:func:`wait_for_acknowledgements`), so the last samples reach a recorder.
 
+A node that does not stop: ``kill -USR1 <pid>`` prints the Python stack of each of its
+threads to its stderr (:mod:`faulthandler`), so a hang says where it is.
+
 Simulated time without ``/clock`` callbacks: every sample of the graph carries its time in the
 header stamp, and the nodes only ever need the time of the sample they process. With
 ``use_sim_time`` the observer, reference and controller therefore drop the ``/clock``
@@ -24,6 +27,8 @@ callback less per node (the simulator, which publishes ``/clock``, never subscri
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import os
 import re
 import signal
@@ -227,6 +232,14 @@ def spin_until(
         executor.spin_until_future_complete(done, timeout_sec=SPIN_SLICE_S)
 
 
+def _dump_stacks_on_sigusr1() -> None:
+    """``kill -USR1`` prints each thread's Python stack to the process's stderr (where a hung
+    node is); skipped where stderr has no file descriptor (an in-process caller's capture)."""
+    with contextlib.suppress(AttributeError, ValueError, OSError):
+        faulthandler.register(signal.SIGUSR1, file=sys.__stderr__ or sys.stderr,
+                              all_threads=True)
+
+
 def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] | None) -> int:
     """Init rclpy, build the node, spin it with :func:`make_executor`, return an exit status.
 
@@ -249,6 +262,7 @@ def run_nodes(
     hits a shut-down context) and give 0.
     """
     use_fastdds_profiles(os.environ)  # before the first participant reads it
+    _dump_stacks_on_sigusr1()
     args = list(argv) if argv is not None else sys.argv
     problem = startup_error(args)
     if problem is None:

@@ -97,7 +97,9 @@ def assert_no_crash_and_torque_limited(result: RunResult) -> None:
     """No node crashed (no traceback, exit 0 on SIGINT); torques within the limit."""
     for name, text in result.stderr.items():
         assert "Traceback" not in text, f"{name}:\n{text[-3000:]}"
-    assert result.returncodes == dict.fromkeys(result.returncodes, 0), result.returncodes
+    failed = {n: c for n, c in result.returncodes.items() if c != 0}
+    assert not failed, "\n".join([str(result.returncodes)] + [
+        f"--- {n} (exit {c}):\n{result.stderr.get(n, '')[-6000:]}" for n, c in failed.items()])
     assert result.max_applied_torque <= TORQUE_LIMIT, result.max_applied_torque
     assert result.max_commanded_torque <= TORQUE_LIMIT, result.max_commanded_torque
 
@@ -240,7 +242,8 @@ def kill_and_start_again(
 
 
 def stop_processes(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:
-    """SIGINT every live process; its exit status (None: killed after 15 s)."""
+    """SIGINT every live process; its exit status (None: killed after 15 s, once SIGUSR1 had
+    its threads' stacks printed to its stderr: where it hung)."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -249,6 +252,8 @@ def stop_processes(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:
         try:
             codes[name] = p.wait(timeout=15)
         except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGUSR1)
+            time.sleep(2.0)
             p.kill()
             p.wait()
             codes[name] = None  # did not stop on SIGINT
