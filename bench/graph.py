@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import fcntl
 import json
 import math
 import os
@@ -57,6 +56,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+# The domain locks the tests take too (test/support is on the tests' path, not installed).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'support'))
+from twsbr_testing.domains import lock_free_domain_id  # noqa: E402
 
 SCENARIO = 'paper_scenario_1'
 #: Scenario of the real-time runs (paper_scenario_1 started upright; see the file).
@@ -98,24 +101,11 @@ CONTAINER = 'twsbr_bringup.container'
 STEPS_RE = re.compile(r'(\d+) samples, t = [\d.]+ s, wall ([\d.]+) s \((\d+) steps/s\)')
 #: Domain IDs of the bench (the tests take 1..100 from the same lock directory).
 DOMAIN_RANGE = range(101, 201)
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'twsbr-ros-domain-locks'
 
 
 def reserve_domain_id() -> tuple[int, int]:
     """(domain id, fd of its held lock): a ROS domain no other lock holder uses."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    span = len(DOMAIN_RANGE)
-    start = os.getpid() % span
-    for i in range(span):
-        domain = DOMAIN_RANGE[(start + i) % span]
-        fd = os.open(_LOCK_DIR / f'{domain}.lock', os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        return domain, fd
-    raise RuntimeError('no free ROS domain id')
+    return lock_free_domain_id(DOMAIN_RANGE, os.getpid())
 
 
 def ros_env_for_bench(log_root: Path) -> tuple[dict[str, str], int | None]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import fcntl
 import os
 import tempfile
 from collections.abc import Iterator
@@ -12,47 +11,11 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-# DDS domain IDs handed out to tests. 1..100 keeps well clear of the default domain 0
-# and of the UDP port range limit (Fast DDS allows up to 232).
-DOMAIN_ID_MIN = 1
-DOMAIN_ID_MAX = 100
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'twsbr-ros-domain-locks'
+from twsbr_testing.domains import release_domain_id, reserve_domain_id
+
 #: Where the twsbr_testing helper package lives (pytest puts it on sys.path: pyproject.toml).
 SUPPORT_DIR = Path(__file__).resolve().parent / 'support'
-_held: dict[int, int] = {}  # domain id -> fd of its lock file (held by this process)
 _session_log_dir: tempfile.TemporaryDirectory[str] | None = None
-
-
-def reserve_domain_id() -> int:
-    """Reserve a DDS domain ID no other live process on this machine holds.
-
-    Starts at an offset derived from the pid and takes the first ID whose lock file under
-    the temp dir can be locked (``flock``); the lock lasts until :func:`release_domain_id`
-    or the process exits, so concurrent pytest runs and tests never share a domain.
-    """
-    _LOCK_DIR.mkdir(exist_ok=True)
-    span = DOMAIN_ID_MAX - DOMAIN_ID_MIN + 1
-    start = (os.getpid() + len(_held) * 7) % span
-    for i in range(span):
-        domain_id = DOMAIN_ID_MIN + (start + i) % span
-        if domain_id in _held:
-            continue
-        fd = os.open(_LOCK_DIR / f'{domain_id}.lock', os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        _held[domain_id] = fd
-        return domain_id
-    raise RuntimeError(f'all ROS domain IDs {DOMAIN_ID_MIN}..{DOMAIN_ID_MAX} are in use')
-
-
-def release_domain_id(domain_id: int) -> None:
-    """Give back a domain ID taken with :func:`reserve_domain_id`."""
-    fd = _held.pop(domain_id, None)
-    if fd is not None:
-        os.close(fd)  # closing drops the flock
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -103,6 +103,9 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
         _stop(procs)
         stopped.set_result(None)
         spinner.join(timeout=5.0)
+        # Destroyed, not only shut down: a live recorder node would go on serving its latched
+        # recorder_ready to the next graph of this domain (twsbr_testing.domains).
+        monitor.destroy_node()
         context.try_shutdown()
         for f in logs.values():
             f.close()
@@ -207,14 +210,18 @@ def test_graph_balances_on_mujoco_in_real_time(ros_env: dict[str, str], tmp_path
     assert 'end of scenario: 1201 samples' in plant_log and 'fell' not in plant_log, logs_text
     # The plant started on the loop's torque: its first step [t_0, t_1] got the controller's
     # command for sample 0 (through the adapter's start-up gate), never zero. The plant says
-    # so itself: ground_truth/effort has no start-up barrier, and in a clean-clone CI run the
-    # recorder here was matched only from the step at 0.07 s.
+    # so itself (ground_truth/effort has no start-up barrier). The recorder here has all of
+    # sample 0 (the plant waits for its recorder_ready); in two clean-clone CI runs it did not:
+    # the plant had a previous test's latched recorder_ready from a recorder node shut down
+    # but alive in the same domain (now each test has a new domain: twsbr_testing.domains).
     started = re.search(r'starting the wall clock, holding \(C_L, C_R\) = \((\S+), (\S+)\)',
                         plant_log)
     assert started, logs_text
+    assert series['t'][0] == 0.0, logs_text
     c_psi, c_delta = series['c_psi'][0], series['c_delta'][0]
     np.testing.assert_allclose([float(started[1]), float(started[2])],
-                               [c_psi - c_delta, c_psi + c_delta], rtol=0, atol=1e-6)
+                               [c_psi - c_delta, c_psi + c_delta], rtol=0, atol=1e-6,
+                               err_msg=logs_text)
     # Torque on every step of the first 0.2 s the recorder heard (at least half of them).
     first = applied[applied[:, 0] < 0.2]
     assert len(first) >= 20, applied[:3]
