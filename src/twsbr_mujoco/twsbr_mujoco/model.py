@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
@@ -57,13 +57,17 @@ import numpy as np
 from twsbr_core.devices import ActuatorConfig, SensorConfig
 from twsbr_core.params import TABLE_1, ConfigError, RobotParameters
 
-#: The scenario's device settings the MuJoCo robot does not model, (section, field): its
-#: motors apply each command at once, exactly, at any speed; its joint angles and IMU are
-#: exact and sampled on time. Each must keep its default 0 (:func:`check_devices`).
-UNMODELLED_DEVICES = (
-    ('actuator', 'delay'), ('actuator', 'time_constant'), ('actuator', 'no_load_speed'),
-    ('sensors', 'encoder_resolution'), ('sensors', 'pitch_noise_std'),
-    ('sensors', 'pitch_bias'), ('sensors', 'sample_jitter_std'),
+#: The scenario's device settings the MuJoCo robot models, (section, field): the per-wheel
+#: torque clamp (:attr:`MujocoConfig.effort_limit`).
+MODELLED_DEVICES = (('actuator', 'torque_limit'),)
+#: Every other device setting, (section, field): its motors apply each command at once,
+#: exactly, at any speed; its joint angles and IMU are exact and sampled on time. Each must
+#: keep its default 0 (:func:`check_devices`). Read off the dataclasses, so a device model
+#: added to them is refused here until the MuJoCo robot models it.
+UNMODELLED_DEVICES = tuple(
+    (section, f.name)
+    for section, config in (('actuator', ActuatorConfig), ('sensors', SensorConfig))
+    for f in fields(config) if (section, f.name) not in MODELLED_DEVICES
 )
 
 

@@ -74,13 +74,14 @@ def simulate_mujoco(scenario: Scenario, config: MujocoConfig | None = None) -> S
     """Run ``scenario`` on the MuJoCo robot (disturbance and noise are not simulated; device
     settings it does not model are refused: :func:`~twsbr_mujoco.model.check_devices`).
 
-    Without ``config``: the scenario's plant step, and its ``actuator.torque_limit`` as the
-    actuators' clamp (as ``mujoco_plant_node``).
+    Without ``config``: the scenario's plant step, and its ``actuator.torque_limit`` (unset,
+    the scenario resolves it to ``control.torque_limit``) as the actuators' clamp (as
+    ``mujoco_plant_node``).
     """
     start = time.perf_counter()
     check_devices(scenario.actuator, scenario.sensors)
     config = config or MujocoConfig(timestep=scenario.plant_step,
-                                    effort_limit=scenario.actuator.torque_limit or 0.0)
+                                    effort_limit=scenario.actuator.torque_limit)
     robot = MujocoRobot(scenario.true_robot, config)
     robot.reset(scenario.initial_state, scenario.slope(0.0))
     odometry = Odometry(
