@@ -10,11 +10,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
-import signal
 import subprocess
 import threading
 import time
@@ -24,6 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
+from twsbr_bringup.processes import stop_processes
 from twsbr_core.loop import COLUMNS
 from twsbr_core.models import make_model
 from twsbr_core.scenario import load_scenario
@@ -41,16 +40,6 @@ SLOPE_ONSET_S = 10.0
 
 
 SLOPE_RAD = 0.0873
-
-
-def _stop(procs: dict[str, subprocess.Popen]) -> None:
-    for sig, timeout in ((signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)):
-        alive = [p for p in procs.values() if p.poll() is None]
-        for p in alive:
-            p.send_signal(sig)
-        for p in alive:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                p.wait(timeout)
 
 
 def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list[str]],
@@ -100,7 +89,7 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
         series = monitor.series()
         complete = monitor.complete()
     finally:
-        _stop(procs)
+        stop_processes(procs)
         stopped.set_result(None)
         spinner.join(timeout=5.0)
         # Destroyed, not only shut down: a live recorder node would go on serving its latched

@@ -36,7 +36,6 @@ a node died or exited early, or the recorder lost messages, 2 on a bad configura
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib.util
 import json
 import math
@@ -62,6 +61,7 @@ from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_bringup.container import GRAPH, BagRecorder, compose
+from twsbr_bringup.processes import stop_processes
 from twsbr_common import topics
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
 from twsbr_common.params import node_parameters, process_commands
@@ -98,9 +98,6 @@ NODES = (
 )
 #: Seconds to wait for the monitor to receive the last samples after the simulator exits.
 DRAIN_TIMEOUT_S = 3.0
-#: Seconds a node gets to exit after SIGINT, then after SIGTERM, before SIGKILL.
-SIGINT_TIMEOUT_S = 5.0
-SIGTERM_TIMEOUT_S = 2.0
 
 PROG = 'twsbr-launch'
 EXIT_NODE_FAILED = 1
@@ -355,22 +352,6 @@ def graph_commands(args: argparse.Namespace) -> dict[str, list[str]]:
     return node_commands(args)
 
 
-def _stop_children(procs: dict[str, subprocess.Popen[bytes]],
-                   sigint_timeout: float = SIGINT_TIMEOUT_S) -> None:
-    """SIGINT every live child; SIGTERM then SIGKILL the ones that do not exit in time."""
-    for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, SIGTERM_TIMEOUT_S),
-                         (signal.SIGKILL, 5.0)):
-        alive = [p for p in procs.values() if p.poll() is None]
-        if not alive:
-            return
-        for p in alive:
-            p.send_signal(sig)
-        deadline = time.monotonic() + timeout
-        for p in alive:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                p.wait(max(0.0, deadline - time.monotonic()))
-
-
 def missing_samples(monitor: Monitor, period: int, end_ns: int | None) -> str | None:
     """A warning when the monitor lacks samples of the grid 0, period, ... (None: complete).
 
@@ -513,10 +494,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             while not monitor.complete() and time.monotonic() < deadline:
                 time.sleep(0.01)
     finally:
-        _stop_children(procs)
+        stop_processes(procs)
         # Last: it closes the bag after the nodes have stopped (each waits until its
         # subscribers acknowledged what it published), with time to catch up.
-        _stop_children(recorder, RECORDER_STOP_TIMEOUT_S)
+        stop_processes(recorder, RECORDER_STOP_TIMEOUT_S)
         stopped.set_result(None)
         spinner.join(timeout=5.0)
         lost = bag.close() if bag is not None else None

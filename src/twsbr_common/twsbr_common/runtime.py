@@ -232,7 +232,7 @@ def spin_until(
         executor.spin_until_future_complete(done, timeout_sec=SPIN_SLICE_S)
 
 
-def _dump_stacks_on_sigusr1() -> None:
+def dump_stacks_on_sigusr1() -> None:
     """``kill -USR1`` prints each thread's Python stack to the process's stderr (where a hung
     node is); skipped where stderr has no file descriptor (an in-process caller's capture)."""
     with contextlib.suppress(AttributeError, ValueError, OSError):
@@ -262,7 +262,7 @@ def run_nodes(
     hits a shut-down context) and give 0.
     """
     use_fastdds_profiles(os.environ)  # before the first participant reads it
-    _dump_stacks_on_sigusr1()
+    dump_stacks_on_sigusr1()
     args = list(argv) if argv is not None else sys.argv
     problem = startup_error(args)
     if problem is None:

@@ -78,7 +78,7 @@ from std_msgs.msg import Empty
 
 from twsbr_common import topics
 from twsbr_common.qos import LATCHED_QOS
-from twsbr_common.runtime import startup_error
+from twsbr_common.runtime import dump_stacks_on_sigusr1, startup_error
 
 from . import bagwriter, contract, msgtypes
 from .loss import SequenceGaps, StampAudit, cdr_stamp_ns
@@ -570,6 +570,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # then stops the subscriptions and closes the bag.
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    dump_stacks_on_sigusr1()  # as every node: a recorder hung at shutdown says where
     context = Context()
     writer = bagwriter.BagWriter(path, args.storage, custom_data={'recorder': PROG},
                                  library=PROG)

@@ -38,6 +38,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 import twsbr_core
+from twsbr_bringup import processes
 from twsbr_bringup.launch import node_commands
 from twsbr_common import topics
 from twsbr_common.health import DIAGNOSTICS, DIAGNOSTICS_QOS, values_of
@@ -242,22 +243,9 @@ def kill_and_start_again(
 
 
 def stop_processes(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:
-    """SIGINT every live process; its exit status (None: killed after 15 s, once SIGUSR1 had
-    its threads' stacks printed to its stderr: where it hung)."""
-    for p in procs.values():
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    codes: dict[str, int | None] = {}
-    for name, p in procs.items():
-        try:
-            codes[name] = p.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            p.send_signal(signal.SIGUSR1)
-            time.sleep(2.0)
-            p.kill()
-            p.wait()
-            codes[name] = None  # did not stop on SIGINT
-    return codes
+    """SIGINT every live process; its exit status (None: it had not stopped 15 s later, and
+    SIGUSR1 had its threads' stacks printed to its stderr, where it hung, before SIGTERM)."""
+    return processes.stop_processes(procs, sigint_timeout=15.0)
 
 
 def run_graph(

@@ -1,0 +1,55 @@
+"""twsbr_bringup.processes.stop_processes on real child processes: SIGINT first; a process
+that hangs is asked for its stacks (SIGUSR1), then terminated, then killed."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+from twsbr_bringup.processes import stop_processes
+
+#: A child that installs its handlers, says so, and sleeps; ``IGNORE`` names the signals it
+#: ignores (a node hung at shutdown ignores SIGINT in effect).
+CHILD = r"""
+import faulthandler, signal, sys, time
+for name in sys.argv[1:]:
+    signal.signal(getattr(signal, name), signal.SIG_IGN)
+faulthandler.register(signal.SIGUSR1, all_threads=True)
+print('ready', flush=True)
+def waiting_for_ever():
+    while True:
+        time.sleep(0.05)
+waiting_for_ever()
+"""
+
+
+def _start(*ignored: str) -> subprocess.Popen[str]:
+    p = subprocess.Popen([sys.executable, '-c', CHILD, *ignored], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout is not None and p.stdout.readline() == 'ready\n'
+    return p
+
+
+def test_each_process_is_stopped_and_the_hung_ones_say_where() -> None:
+    done = subprocess.Popen([sys.executable, '-c', 'raise SystemExit(3)'])
+    done.wait()
+    procs = {
+        'stops': _start(),
+        'hangs': _start('SIGINT'),  # SIGTERM stops it
+        'stubborn': _start('SIGINT', 'SIGTERM'),  # only SIGKILL does
+        'done': done,
+    }
+    codes = stop_processes(procs, sigint_timeout=1.0)
+    assert codes['done'] == 3  # had exited: its status is kept
+    assert codes['stops'] == -signal.SIGINT  # Python's exit on an unhandled SIGINT
+    assert codes['hangs'] is None and procs['hangs'].returncode == -signal.SIGTERM
+    assert codes['stubborn'] is None and procs['stubborn'].returncode == -signal.SIGKILL
+    for name in ('hangs', 'stubborn'):  # the stacks, from faulthandler, before SIGTERM
+        stderr = procs[name].stderr.read()
+        assert 'waiting_for_ever' in stderr and 'most recent call first' in stderr, stderr
+    assert 'most recent call first' not in procs['stops'].stderr.read()  # not asked
+    for p in procs.values():
+        for stream in (p.stdout, p.stderr):
+            if stream is not None:
+                stream.close()
