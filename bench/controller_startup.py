@@ -73,11 +73,13 @@ def in_graph(env: dict[str, str], runs: int) -> list[float]:
 
     from twsbr_bringup.launch import node_commands
     from twsbr_common import topics
+    from twsbr_common.qos import use_fastdds_profiles
     from twsbr_common.runtime import DATA_QOS, set_stamp
 
     args = argparse.Namespace(scenario="paper_scenario_1", mode="realtime", duration=None,
                               rate=None, plant=None, law=None)
     command = node_commands(args)["controller"]
+    use_fastdds_profiles(os.environ)  # as the observer and reference it plays (run_nodes)
     context = Context()
     rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
     node = Node("startup_bench", context=context)
