@@ -9,10 +9,10 @@
 
      Participants announce themselves 20 times 100 ms apart when they start (default: 5), then
      every 0.5 s (default: 3 s). A node restarted on a running graph (a killed controller
-     started again) otherwise waited, in about one start in four here, for the next 3 s
+     started again) otherwise waited, in about one start in three here, for the next 3 s
      announcement before it was matched: bench/controller_startup.py measured first commands
-     up to 4.1 s after the process start, and at most 2.0 s with these settings. The lease
-     (20 s) is the default. Everything else stays at the defaults; the ROS QoS of each topic
+     of nine restarts up to 4.37 s after the process start (median 1.85 s), and at most 1.59 s
+     (median 1.19 s) with these settings. The lease (20 s) is the default. Everything else stays at the defaults; the ROS QoS of each topic
      still applies on top. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
