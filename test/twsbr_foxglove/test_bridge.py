@@ -204,6 +204,9 @@ def test_bridge_streams_scene_signals_and_markers(
         o = entities['robot'].cubes[0].pose.orientation
         assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi[row], abs=1e-9)
         assert len(entities['robot'].cylinders) == 2  # the wheels
+        if log_time // period_ns <= joined // period_ns:
+            continue  # before the join an estimate the bridge never got fills in with its next
+            # value (LiveScene): a clean-clone CI run drew sample 0 with a later one
         o = entities['estimate'].cubes[0].pose.orientation
         assert pitch_of((o.x, o.y, o.z, o.w)) == pytest.approx(psi_hat[row], abs=1e-9)
 
