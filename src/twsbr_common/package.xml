@@ -3,7 +3,7 @@
 <package format="3">
   <name>twsbr_common</name>
   <version>0.1.0</version>
-  <description>Shared rclpy plumbing of the twsbr nodes: parameters, QoS, executors, health, topics</description>
+  <description>Shared rclpy plumbing of the twsbr nodes: parameters, QoS, executors, health, topics, the run's time series</description>
   <maintainer email="twsbr@example.com">twsbr maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -19,6 +19,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <export>

@@ -33,7 +33,8 @@ setup(
     maintainer='twsbr maintainers',
     maintainer_email='twsbr@example.com',
     description=(
-        'Shared rclpy plumbing of the twsbr nodes: parameters, QoS, executors, health, topics'
+        'Shared rclpy plumbing of the twsbr nodes: parameters, QoS, executors, health, topics, '
+        'the run\'s time series'
     ),
     license='Apache-2.0',
     python_requires='>=3.10',

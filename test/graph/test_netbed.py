@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_testing import netbed
 from twsbr_testing.network_run import (
     SUPPORT_DIR,
     TopicCount,
-    cdr_stamp_ns,
     parse_record_summary,
     trimmed_mean,
 )

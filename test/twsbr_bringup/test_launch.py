@@ -1,11 +1,14 @@
 """twsbr-launch without starting a graph: flags from the tunables table, each value to the
-node processes that declare it, and one-line errors (exit status 2) on bad input."""
+node processes that declare it, one-line errors (exit status 2) on bad input, and the
+monitor fed by a publisher in the test's own process."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
+from rclpy.context import Context
 
 from twsbr_bringup import launch
 
@@ -82,3 +85,68 @@ def test_bad_input_is_one_line_and_status_2(
     assert err.startswith('twsbr-launch: error:') and len(err.strip().splitlines()) == 1, err
     assert message in err
     assert not out.exists()  # nothing started, nothing written
+
+
+def test_monitor_files_raw_messages_by_stamp_and_decodes_them_into_rows(context: Context) -> None:
+    """Through DDS: three samples on every monitored topic, sample 2 without its sliding
+    variables; the rows hold exactly what was published, recorder_ready follows sample 0."""
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Empty
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from twsbr_common import topics
+    from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, set_stamp
+
+    monitor = launch.Monitor(context)
+    source = Node('source', context=context)
+    ready: list[Empty] = []
+    source.create_subscription(Empty, topics.RECORDER_READY, ready.append, LATCHED_QOS)
+    pubs = {topic: source.create_publisher(cls, topic, DATA_QOS)
+            for topic, cls in launch.MONITORED_TYPES.items()}
+    executor = SingleThreadedExecutor(context=context)
+    for node in (monitor, source):
+        executor.add_node(node)
+    deadline = time.monotonic() + 10.0
+    while (any(p.get_subscription_count() == 0 for p in pubs.values())
+           and time.monotonic() < deadline):
+        executor.spin_once(timeout_sec=0.05)
+
+    def message(topic: str, k: int) -> JointState | JointTrajectory:
+        if topic == topics.REFERENCE:
+            msg = JointTrajectory(points=[JointTrajectoryPoint(
+                positions=[k, 1.0, 2.0], velocities=[0.1, 0.0, 0.2],
+                accelerations=[0.01, 0.0, 0.02])])
+        else:
+            msg = JointState(position=[k + 0.5, 0.25, -1.0], velocity=[3.0, 4.0, 5.0],
+                             effort=[6.0, 7.0, 8.0, 9.0])
+        set_stamp(msg.header.stamp, k * 5_000_000)
+        return msg
+
+    for k in range(3):
+        for topic, pub in pubs.items():
+            if not (k == 2 and topic == topics.SLIDING_VARIABLES):
+                pub.publish(message(topic, k))
+    published = 3 * len(pubs) - 1
+    deadline = time.monotonic() + 10.0
+    while ((sum(map(len, monitor.messages.values())) < published or not ready)
+           and time.monotonic() < deadline):
+        executor.spin_once(timeout_sec=0.05)
+    try:
+        assert ready, 'no recorder_ready after sample 0 had every topic'
+        assert not monitor.complete()  # sample 2 lacks its sliding variables
+        stamps = monitor.stamps()
+        assert stamps['/' + topics.SLIDING_VARIABLES] == {0, 5_000_000}
+        assert stamps['/' + topics.GROUND_TRUTH_STATE] == {0, 5_000_000, 10_000_000}
+        series = monitor.series()
+        assert list(series['t']) == [0.0, 0.005, 0.01]
+        assert list(series['x']) == [0.5, 1.5, 2.5] and list(series['x_dot']) == [3.0] * 3
+        assert list(series['x_r']) == [0.0, 1.0, 2.0] and list(series['c_psi']) == [6.0] * 3
+        assert list(series['s_0'][:2]) == [0.5, 1.5] and np.isnan(series['s_0'][2])
+    finally:
+        executor.shutdown()
+        for node in (monitor, source):
+            node.destroy_node()

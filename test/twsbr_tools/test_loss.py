@@ -1,4 +1,4 @@
-"""twsbr_tools.loss: sequence gaps, stamp audit, comparison of two recordings, CDR stamps."""
+"""twsbr_tools.loss: sequence gaps, stamp audit, comparison of two recordings."""
 
 from __future__ import annotations
 
@@ -6,28 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from twsbr_tools.loss import SequenceGaps, Shortfall, StampAudit, cdr_stamp_ns, compare_stamps
-
-
-@given(st.integers(min_value=-2**31, max_value=2**31 - 1),
-       st.integers(min_value=0, max_value=999_999_999))
-def test_cdr_stamp_is_the_header_stamp(sec: int, nanosec: int) -> None:
-    msg = JointState(name=['x'], position=[1.0])
-    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    assert cdr_stamp_ns(serialize_message(msg)) == sec * 1_000_000_000 + nanosec
-    clock = Clock()
-    clock.clock.sec, clock.clock.nanosec = sec, nanosec
-    assert cdr_stamp_ns(serialize_message(clock)) == sec * 1_000_000_000 + nanosec
-
-
-def test_cdr_stamp_of_something_else() -> None:
-    assert cdr_stamp_ns(b'\x00\x01\x00') is None  # too short
-    assert cdr_stamp_ns(b'\x07\x07' + bytes(10)) is None  # not plain CDR
-    # No header: the leading bytes are read as they are (callers only use stamped types).
-    assert cdr_stamp_ns(serialize_message(Float64MultiArray(data=[1.0]))) is not None
+from twsbr_tools.loss import SequenceGaps, Shortfall, StampAudit, compare_stamps
 
 
 @given(st.lists(st.booleans(), min_size=1, max_size=300))

@@ -25,6 +25,7 @@ from PIL import Image
 from rclpy.serialization import serialize_message
 
 from twsbr_common import topics
+from twsbr_common.series import SERIES_TOPICS
 from twsbr_core.loop import COLUMNS
 from twsbr_core.scenario import load_scenario
 from twsbr_offline.cli import scenario_block
@@ -50,7 +51,6 @@ from twsbr_testing.tools import (
     write_series_bag,
 )
 from twsbr_tools import bagwriter, browser, msgtypes, record, report
-from twsbr_tools.bag import SERIES_TOPICS
 from twsbr_tools.report_plots import envelope
 from twsbr_tools.scenario_table import resolve_scenario, scenario_rows
 

@@ -8,9 +8,10 @@ starts ``twsbr_sim``, ``twsbr_observer``, ``twsbr_reference`` and ``twsbr_contro
 (``python -m <package>.<module> --ros-args -p ...``, with ``use_sim_time`` in lockstep) in
 an environment from :func:`~twsbr_common.executors.default_ros_env` (LOCALHOST discovery
 unless the user chose otherwise), and an in-process monitor node that subscribes to every
-topic of the graph and assembles one row per sample stamp in the columns of
-:data:`twsbr_core.loop.COLUMNS`. The simulator waits for the monitor before step 0
-(``wait_for_monitor``), so every sample is recorded. When the simulator exits (end of the
+topic of the graph (serialized messages, filed by stamp and decoded after the run) and
+assembles one row per sample stamp in the columns of :data:`twsbr_core.loop.COLUMNS`. The
+simulator waits for the monitor before step 0 (``wait_for_monitor``), so every sample is
+recorded. When the simulator exits (end of the
 scenario or a fall) the other nodes are stopped (SIGINT, then SIGTERM / SIGKILL after
 timeouts) and ``DIR/timeseries.csv``, ``DIR/metrics.json`` and ``DIR/figures/*.png`` are
 written with the offline simulator's writers (:mod:`twsbr_offline.io`,
@@ -38,14 +39,13 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import math
 import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -54,6 +54,7 @@ import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -63,6 +64,7 @@ from trajectory_msgs.msg import JointTrajectory
 from twsbr_bringup.container import GRAPH, BagRecorder, compose
 from twsbr_bringup.processes import stop_processes
 from twsbr_common import topics
+from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
 from twsbr_common.params import node_parameters, process_commands
 from twsbr_common.qos import RECORDING_QOS
@@ -71,12 +73,11 @@ from twsbr_common.runtime import (
     LATCHED_QOS,
     one_line,
     spin_until,
-    stamp_ns,
 )
-from twsbr_core.loop import COLUMNS
+from twsbr_common.series import SERIES_TOPICS, SeriesBuilder
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario
-from twsbr_core.timebase import ns_from_time, period_ns, time_from_ns
+from twsbr_core.timebase import ns_from_time, period_ns
 from twsbr_core.tunables import TUNABLES, add_flags, flag, flag_values, tunable
 from twsbr_offline.cli import _error as report_error
 from twsbr_offline.cli import (
@@ -103,10 +104,16 @@ PROG = 'twsbr-launch'
 EXIT_NODE_FAILED = 1
 EXIT_CONFIG = 2
 
-_INDEX = {name: i for i, name in enumerate(COLUMNS)}
 # Bits of the topics that contribute to a row.
 _GT, _SLOPE, _MEAS, _EST, _EST_SLOPE, _REF, _EFFORT, _SLIDING = (1 << i for i in range(8))
 ALL_TOPICS = (1 << 8) - 1
+#: The message class of each monitored topic, from its type in
+#: :data:`twsbr_common.series.SERIES_TOPICS` (a type added there must be added here).
+MONITORED_TYPES = {
+    topic: {'sensor_msgs/msg/JointState': JointState,
+            'trajectory_msgs/msg/JointTrajectory': JointTrajectory}[type_name]
+    for topic, (type_name, _first, _extract) in SERIES_TOPICS.items()
+}
 TOPIC_BITS = (
     (topics.GROUND_TRUTH_STATE, _GT), (topics.GROUND_TRUTH_SLOPE, _SLOPE),
     (topics.MEASURED_POSITIONS, _MEAS), (topics.ESTIMATED_STATE, _EST),
@@ -136,6 +143,11 @@ def record_command(out: Path, lockstep: bool = False) -> list[str]:
 class Monitor(Node):
     """Records every topic of the graph into rows keyed by stamp (integer ns).
 
+    Off the graph's critical path: it subscribes to the serialized messages (``raw``), files
+    each by its header stamp (:func:`~twsbr_common.cdr.cdr_stamp_ns`) and decodes them
+    with the ROS type support only when :meth:`series` is asked for, after the run; into the
+    rows of :class:`~twsbr_common.series.SeriesBuilder`, as a bag's are (``twsbr-report``).
+
     With ``wait_for_bag`` it signals ``recorder_ready`` only once the bag recorder has also
     seen all of sample 0, so neither misses the start.
     """
@@ -146,41 +158,42 @@ class Monitor(Node):
         self._bag_ready = not wait_for_bag
         if wait_for_bag:
             self.create_subscription(Empty, BAG_READY, self._on_bag_ready, LATCHED_QOS)
-        self.rows: dict[int, list[float]] = {}
+        #: topic -> {stamp [ns]: serialized message}
+        self.messages: dict[str, dict[int, bytes]] = {topic: {} for topic, _ in TOPIC_BITS}
         self.masks: dict[int, int] = {}
         self.first_wall: float | None = None
         self.last_wall: float | None = None
-        subs = (
-            (JointState, topics.GROUND_TRUTH_STATE, self._on_ground_truth),
-            (JointState, topics.GROUND_TRUTH_SLOPE, self._on_slope),
-            (JointState, topics.MEASURED_POSITIONS, self._on_measurement),
-            (JointState, topics.ESTIMATED_STATE, self._on_estimate),
-            (JointState, topics.ESTIMATED_SLOPE, self._on_estimated_slope),
-            (JointTrajectory, topics.REFERENCE, self._on_reference),
-            (JointState, topics.CONTROL_EFFORT, self._on_effort),
-            (JointState, topics.SLIDING_VARIABLES, self._on_sliding),
-        )
-        for msg_type, topic, callback in subs:
+        for topic, bit in TOPIC_BITS:
             # Deep: its Python thread may fall far behind a lockstep graph, and what overflows a
             # keep-last reader history is lost without a trace.
-            self.create_subscription(msg_type, topic, callback, RECORDING_QOS)
+            self.create_subscription(
+                MONITORED_TYPES[topic], topic, self._receiver(topic, bit), RECORDING_QOS,
+                raw=True)
         self._ready_sent = False
         self._ready_pub = self.create_publisher(Empty, topics.RECORDER_READY, LATCHED_QOS)
 
-    def _row(self, stamp: Any, bit: int) -> list[float]:
-        ns = stamp_ns(stamp)
-        row = self.rows.get(ns)
-        if row is None:
-            row = [math.nan] * len(COLUMNS)
-            row[0] = time_from_ns(ns)
-            self.rows[ns] = row
-            self.masks[ns] = 0
-        mask = self.masks[ns] | bit
-        self.masks[ns] = mask
-        if ns == 0 and mask == ALL_TOPICS and not self._own_ready:
-            self._own_ready = True
-            self._maybe_ready()
-        return row
+    def _receiver(self, topic: str, bit: int) -> Callable[[bytes], None]:
+        """The callback of ``topic``'s raw subscription: file the message, mark its sample."""
+        messages, masks = self.messages[topic], self.masks
+        ground_truth = bit == _GT
+
+        def receive(data: bytes) -> None:
+            ns = cdr_stamp_ns(data)
+            if ns is None:  # not CDR (no rmw delivers that): the sample is reported missing
+                return
+            messages[ns] = data
+            mask = masks.get(ns, 0) | bit
+            masks[ns] = mask
+            if ground_truth:
+                now = time.monotonic()
+                if self.first_wall is None:
+                    self.first_wall = now
+                self.last_wall = now
+            if ns == 0 and mask == ALL_TOPICS and not self._own_ready:
+                self._own_ready = True
+                self._maybe_ready()
+
+        return receive
 
     def _on_bag_ready(self, msg: Empty) -> None:
         self._bag_ready = True
@@ -190,48 +203,6 @@ class Monitor(Node):
         if self._own_ready and self._bag_ready and not self._ready_sent:
             self._ready_sent = True
             self._ready_pub.publish(Empty())
-
-    def _put(self, row: list[float], first: str, values: Sequence[float]) -> None:
-        i = _INDEX[first]
-        row[i : i + len(values)] = values
-
-    def _on_ground_truth(self, msg: JointState) -> None:
-        now = time.monotonic()
-        if self.first_wall is None:
-            self.first_wall = now
-        self.last_wall = now
-        row = self._row(msg.header.stamp, _GT)
-        self._put(row, 'x', [*msg.position[:3], *msg.velocity[:3]])
-
-    def _on_slope(self, msg: JointState) -> None:
-        self._put(self._row(msg.header.stamp, _SLOPE), 'alpha', msg.position[:1])
-
-    def _on_measurement(self, msg: JointState) -> None:
-        self._put(self._row(msg.header.stamp, _MEAS), 'y_x', msg.position[:3])
-
-    def _on_estimate(self, msg: JointState) -> None:
-        row = self._row(msg.header.stamp, _EST)
-        self._put(row, 'x_hat', [*msg.position[:3], *msg.velocity[:3]])
-
-    def _on_estimated_slope(self, msg: JointState) -> None:
-        row = self._row(msg.header.stamp, _EST_SLOPE)
-        self._put(row, 'alpha_hat', [msg.position[0], msg.effort[0] if msg.effort else math.nan])
-
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        if not msg.points:
-            return
-        pt = msg.points[0]
-        p, v, a = pt.positions, pt.velocities, pt.accelerations
-        row = self._row(msg.header.stamp, _REF)
-        self._put(row, 'x_r', [p[0], v[0], a[0], p[1], p[2], v[2], a[2]])
-
-    def _on_effort(self, msg: JointState) -> None:
-        self._put(self._row(msg.header.stamp, _EFFORT), 'c_psi', msg.effort[:4])
-
-    def _on_sliding(self, msg: JointState) -> None:
-        values = list(msg.position[:3])
-        values += [math.nan] * (3 - len(values))
-        self._put(self._row(msg.header.stamp, _SLIDING), 's_0', values)
 
     # ------------------------------------------------------------------------------------
     def complete(self) -> bool:
@@ -245,10 +216,13 @@ class Monitor(Node):
         return {'/' + topic: {ns for ns, m in masks if m & bit} for topic, bit in TOPIC_BITS}
 
     def series(self) -> dict[str, np.ndarray]:
-        """Columns of the rows that have ground truth, in stamp order."""
-        stamps = sorted(ns for ns, m in list(self.masks.items()) if m & _GT)
-        data = np.array([self.rows[ns] for ns in stamps], dtype=float).reshape(-1, len(COLUMNS))
-        return {name: data[:, i] for i, name in enumerate(COLUMNS)}
+        """Columns of the rows that have ground truth, in stamp order (decoded now)."""
+        builder = SeriesBuilder()
+        for topic, by_stamp in self.messages.items():
+            msg_type = MONITORED_TYPES[topic]
+            for data in list(by_stamp.values()):
+                builder.add(topic, deserialize_message(data, msg_type))
+        return builder.series()
 
 
 #: Parameters the launcher sets itself (no flags): the simulator waits for the monitor and

@@ -19,33 +19,12 @@ series and the bag) topic by topic.
 from __future__ import annotations
 
 import dataclasses
-import struct
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+from twsbr_common.cdr import cdr_stamp_ns
+
 from . import contract
-
-#: CDR encapsulation identifiers (first two bytes of a serialized ROS 2 message).
-_CDR_BE = b'\x00\x00'
-_CDR_LE = b'\x00\x01'
-
-
-def cdr_stamp_ns(data: bytes | memoryview) -> int | None:
-    """The leading ``builtin_interfaces/Time`` of a CDR message, in ns (None: not there).
-
-    ``std_msgs/Header`` begins with its stamp and ``rosgraph_msgs/Clock`` is one, so for
-    those types this is ``header.stamp`` / ``clock`` without deserializing the message.
-    """
-    head = bytes(data[:12])
-    if len(head) < 12:
-        return None
-    if head[:2] == _CDR_LE:
-        sec, nanosec = struct.unpack('<iI', head[4:12])
-    elif head[:2] == _CDR_BE:
-        sec, nanosec = struct.unpack('>iI', head[4:12])
-    else:
-        return None
-    return sec * 1_000_000_000 + nanosec
 
 
 @dataclasses.dataclass

@@ -77,11 +77,12 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Empty
 
 from twsbr_common import topics
+from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_common.qos import LATCHED_QOS
 from twsbr_common.runtime import dump_stacks_on_sigusr1, startup_error
 
 from . import bagwriter, contract, msgtypes
-from .loss import SequenceGaps, StampAudit, cdr_stamp_ns
+from .loss import SequenceGaps, StampAudit
 
 PROG = 'twsbr-record'
 

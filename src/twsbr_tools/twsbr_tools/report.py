@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from twsbr_common.series import ROW_TOPICS
 from twsbr_core.loop import COLUMNS
 from twsbr_core.params import TABLE_1
 from twsbr_offline.io import (
@@ -124,7 +125,7 @@ def load_input(path: Path, namespace: str = '') -> tuple[dict[str, np.ndarray], 
     series = contents.builder.series()
     row_topic = contents.builder.row_topic()
     if row_topic is None:
-        wanted = ', '.join(bagmod.ROW_TOPICS)
+        wanted = ', '.join(ROW_TOPICS)
         raise InputError(f'{path}: the bag has no messages on any of {wanted}; no time series')
     info: dict[str, Any] = {
         'kind': 'bag',

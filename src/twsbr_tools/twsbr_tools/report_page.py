@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from twsbr_common.series import COLUMN_TOPICS, GROUND_TRUTH_TOPICS
 from twsbr_core.loop import COLUMNS
 from twsbr_offline.metrics import (
     METRIC_INFO,
@@ -39,7 +40,7 @@ from .animation import Animation
 from .report_plots import DIV_ID, Plots, plot_script
 
 _GROUND_TRUTH_COLUMNS = frozenset(
-    c for c, t in bagmod.COLUMN_TOPICS.items() if t in bagmod.GROUND_TRUTH_TOPICS
+    c for c, t in COLUMN_TOPICS.items() if t in GROUND_TRUTH_TOPICS
 )
 #: Keys of metrics.json that describe the run rather than measure it (shown elsewhere).
 _NOT_METRICS = frozenset({'scenario', 'mode', 'samples', 'source', 'steps_per_second'})
@@ -80,7 +81,7 @@ def column_note(columns: Sequence[str], info: Mapping[str, Any]) -> str:
     notes = []
     if gt:
         if info.get('kind') == 'bag':
-            needed = sorted({bagmod.COLUMN_TOPICS[c] for c in gt})
+            needed = sorted({COLUMN_TOPICS[c] for c in gt})
             where = (f'needs ground truth ({", ".join(needed)}), which only a simulator '
                      'publishes and this bag does not have')
         else:
@@ -90,8 +91,8 @@ def column_note(columns: Sequence[str], info: Mapping[str, Any]) -> str:
         text = f'no data for {", ".join(rest)}'
         if info.get('kind') == 'bag':
             present = set(info.get('present_roles', []))
-            absent = sorted({bagmod.COLUMN_TOPICS[c] for c in rest
-                             if c in bagmod.COLUMN_TOPICS} - present)
+            absent = sorted({COLUMN_TOPICS[c] for c in rest
+                             if c in COLUMN_TOPICS} - present)
             text += (f': topic(s) {", ".join(absent)} not in the bag' if absent
                      else ': published as NaN or left out of the messages')
         notes.append(text)

@@ -62,7 +62,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from twsbr_bringup.launch import node_commands
-from twsbr_tools.loss import cdr_stamp_ns
+from twsbr_common.cdr import cdr_stamp_ns
 
 from .fault_harness import fault_scenario
 from .netbed import ROBOT_ADDRESS, Host, TwoHostBed, audit_sockets, netns_inode_of

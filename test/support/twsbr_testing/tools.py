@@ -32,10 +32,10 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from twsbr_common import topics
 from twsbr_common.runtime import CLOCK_QOS, DATA_QOS
+from twsbr_common.series import SERIES_TOPICS
 from twsbr_core.loop import COLUMNS
 from twsbr_core.timebase import NS_PER_S, time_from_ns
 from twsbr_tools import msgtypes
-from twsbr_tools.bag import SERIES_TOPICS
 
 #: Discovery + start-up budget of a subprocess (see test_infra.PUBSUB_TIMEOUT_S).
 START_TIMEOUT_S = 20.0
