@@ -15,17 +15,23 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 import yaml
 from mcap.reader import make_reader
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
 
 from twsbr_bringup import launch
 from twsbr_common import topics
+from twsbr_common.runtime import LATCHED_QOS
 from twsbr_tools import bagwriter, contract, msgtypes
 from twsbr_tools.loss import lockstep_losses
 
@@ -85,12 +91,21 @@ def test_recorded_lockstep_runs_lose_nothing(ros_env: dict[str, str], tmp_path: 
 
 @pytest.mark.ros
 def test_launch_fails_loudly_when_the_bag_lost_messages(
-    ros_env: dict[str, str], tmp_path: Path
+    ros_env: dict[str, str], context: Context, tmp_path: Path
 ) -> None:
-    """The recorder is stopped (SIGSTOP) from the first sample to the end of the run: only
-    what its publishers still held (keep-last 1000) reaches it. The recorder and the launcher
-    both say so, and both exit non-zero."""
+    """The recorder is stopped (SIGSTOP) as soon as the run starts until its end: only what
+    its publishers still held (keep-last 1000) reaches it. The recorder and the launcher both
+    say so, and both exit non-zero. The run starts on the monitor's ``recorder_ready``, which
+    the monitor sends only once it has the recorder's own handshake: stopping the recorder
+    any earlier (on its log line) could keep that latched message from reaching the monitor,
+    and the run would never start."""
     out = tmp_path / 'run'
+    started, ended = threading.Event(), threading.Event()
+    probe = Node('bag_loss_probe', context=context)
+    probe.create_subscription(Empty, topics.RECORDER_READY, lambda _msg: started.set(),
+                              LATCHED_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
     proc = subprocess.Popen(launch_cmd(out, 10.0), env=ros_env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
@@ -100,17 +115,23 @@ def test_launch_fails_loudly_when_the_bag_lost_messages(
         assert proc.stderr is not None
         for line in proc.stderr:
             lines.append(line)
-            if 'published /recorder_ready/bag' in line and not recorder:
-                recorder.extend(_children(proc.pid, 'twsbr_tools.record'))
-                for pid in recorder:
-                    os.kill(pid, signal.SIGSTOP)
-            elif 'end of scenario' in line:
-                for pid in recorder:
-                    os.kill(pid, signal.SIGCONT)
+            if 'end of scenario' in line:
+                ended.set()
 
     reader = threading.Thread(target=follow)
     reader.start()
     try:
+        deadline = time.monotonic() + 60.0
+        while not started.is_set() and proc.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        recorder.extend(_children(proc.pid, 'twsbr_tools.record'))
+        for pid in recorder:
+            os.kill(pid, signal.SIGSTOP)
+        deadline = time.monotonic() + 60.0
+        while not ended.wait(0.05) and proc.poll() is None and time.monotonic() < deadline:
+            pass
+        for pid in recorder:
+            os.kill(pid, signal.SIGCONT)
         proc.wait(timeout=150)
     finally:
         for pid in recorder:
@@ -119,7 +140,10 @@ def test_launch_fails_loudly_when_the_bag_lost_messages(
         if proc.poll() is None:
             proc.kill()
         reader.join()
+        executor.shutdown()
+        probe.destroy_node()
     err = ''.join(lines)
+    assert started.is_set(), err[-3000:]
     assert len(recorder) == 1, err[-3000:]
     assert proc.returncode == launch.EXIT_NODE_FAILED, err[-3000:]
     (error,) = [ln for ln in lines if ln.startswith('twsbr-launch: error: the bag')]
