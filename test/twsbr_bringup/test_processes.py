@@ -3,9 +3,12 @@ that hangs is asked for its stacks (SIGUSR1), then terminated, then killed."""
 
 from __future__ import annotations
 
+import shutil
 import signal
 import subprocess
 import sys
+
+import pytest
 
 from twsbr_bringup.processes import stop_processes
 
@@ -31,7 +34,9 @@ def _start(*ignored: str) -> subprocess.Popen[str]:
     return p
 
 
-def test_each_process_is_stopped_and_the_hung_ones_say_where() -> None:
+def test_each_process_is_stopped_and_the_hung_ones_say_where(
+    capsys: pytest.CaptureFixture[str]
+) -> None:
     done = subprocess.Popen([sys.executable, '-c', 'raise SystemExit(3)'])
     done.wait()
     procs = {
@@ -49,6 +54,11 @@ def test_each_process_is_stopped_and_the_hung_ones_say_where() -> None:
         stderr = procs[name].stderr.read()
         assert 'waiting_for_ever' in stderr and 'most recent call first' in stderr, stderr
     assert 'most recent call first' not in procs['stops'].stderr.read()  # not asked
+    native = capsys.readouterr().err  # and below them, the native stacks gdb found
+    if shutil.which('gdb') is not None:
+        for name in ('hangs', 'stubborn'):
+            assert f'native stacks of {name} (pid {procs[name].pid})' in native, native
+        assert 'native stacks of stops' not in native and 'Thread 1' in native, native
     for p in procs.values():
         for stream in (p.stdout, p.stderr):
             if stream is not None:

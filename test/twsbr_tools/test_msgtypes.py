@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
@@ -42,3 +44,25 @@ def test_jazzy_qos_names_policies_as_rmw_does() -> None:
         'keep_all', 'best_effort', 'manual_by_topic')
     assert got['deadline'] == {'sec': 1, 'nsec': 5}
     assert got['lifespan'] == {'sec': 9223372036, 'nsec': 854775807}  # RMW_DURATION_INFINITE
+
+
+def _publisher(type_name: str, node: str = msgtypes.UNKNOWN_NODE_NAME) -> SimpleNamespace:
+    return SimpleNamespace(topic_type=type_name, node_name=node, node_namespace='/')
+
+
+def test_other_type_publisher_is_named_once_its_node_name_arrived() -> None:
+    """rmw can report an endpoint before its node's name: the type is collected at once, and
+    named with its node as soon as that is known (or as 'unknown' after the wait)."""
+    others = msgtypes.OtherTypePublishers()
+    taken, impostor = 'sensor_msgs/msg/JointState', 'std_msgs/msg/String'
+    assert others.to_name([_publisher(taken, 'sim'), _publisher(impostor)], taken, 10.0) == []
+    assert others.types == {impostor}
+    named = others.to_name([_publisher(impostor, 'tools_test')], taken, 11.0)
+    assert named == [(impostor, '/tools_test')]
+    assert others.to_name([_publisher(impostor, 'tools_test')], taken, 12.0) == []  # once
+
+    nameless = msgtypes.OtherTypePublishers()
+    assert nameless.to_name([_publisher(impostor)], taken, 0.0) == []
+    late = msgtypes.NODE_NAME_WAIT_S
+    assert nameless.to_name([_publisher(impostor)], taken, late * 0.9) == []
+    assert nameless.to_name([_publisher(impostor)], taken, late) == [(impostor, 'unknown')]

@@ -10,8 +10,10 @@ then terminated.
 from __future__ import annotations
 
 import contextlib
+import shutil
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Iterable, Mapping
 
@@ -21,6 +23,24 @@ SIGTERM_TIMEOUT_S = 2.0
 SIGKILL_TIMEOUT_S = 5.0
 #: Seconds between SIGUSR1 and SIGTERM (faulthandler writes the stacks in its signal handler).
 STACKS_S = 0.5
+#: Seconds gdb gets to attach to a hung process and print its native stacks.
+NATIVE_STACKS_TIMEOUT_S = 60.0
+
+
+def print_native_stacks(name: str, pid: int) -> None:
+    """Print the native (C/C++) stack of each thread of process ``pid`` to stderr, if gdb is
+    installed: a hang inside rclpy, rcl or the DDS is below the Python stacks."""
+    gdb = shutil.which('gdb')
+    if gdb is None:
+        return
+    try:
+        out = subprocess.run([gdb, '-p', str(pid), '-batch', '-nx', '-ex', 'thread apply all bt'],
+                             capture_output=True, text=True, timeout=NATIVE_STACKS_TIMEOUT_S,
+                             check=False).stdout
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        out = f'gdb failed: {exc}'
+    print(f'--- native stacks of {name} (pid {pid}), hung at exit:\n{out}', file=sys.stderr,
+          flush=True)
 
 
 def _signal_and_wait(procs: Iterable[subprocess.Popen], sig: int, timeout: float) -> None:
@@ -40,7 +60,8 @@ def stop_processes(procs: Mapping[str, subprocess.Popen], sigint_timeout: float 
 
     SIGINT to all; the ones still running ``sigint_timeout`` [s] later get SIGUSR1 (with
     ``ask_for_stacks``: a process without a SIGUSR1 handler dies of it), then SIGTERM
-    (:data:`SIGTERM_TIMEOUT_S`), then SIGKILL. The status is None for those: the process did
+    (:data:`SIGTERM_TIMEOUT_S`; between them, their native stacks if gdb is installed:
+    :func:`print_native_stacks`), then SIGKILL. The status is None for those: the process did
     not stop on SIGINT (a hang at shutdown). A process that had exited keeps its status.
     """
     alive = [p for p in procs.values() if p.poll() is None]
@@ -50,6 +71,8 @@ def stop_processes(procs: Mapping[str, subprocess.Popen], sigint_timeout: float 
         for name in hung:
             procs[name].send_signal(signal.SIGUSR1)
         time.sleep(STACKS_S)
+        for name in hung:
+            print_native_stacks(name, procs[name].pid)
     for sig, timeout in ((signal.SIGTERM, SIGTERM_TIMEOUT_S), (signal.SIGKILL, SIGKILL_TIMEOUT_S)):
         _signal_and_wait([p for p in procs.values() if p.poll() is None], sig, timeout)
     return {name: None if name in hung else p.returncode for name, p in procs.items()}

@@ -120,8 +120,7 @@ class Echo(Node):
         self._waiting_since = time.monotonic()
         self._warned = False
         self._csv_header = selection is not None and csv_header
-        #: Types of publishers on the topic that are not echoed.
-        self.other_types: set[str] = set()
+        self._other_types = msgtypes.OtherTypePublishers()
         self._next_type_check = 0.0
         if type_name is None:
             type_name = contract.resolved(self.resolve_topic_name).get(self.topic)
@@ -148,6 +147,11 @@ class Echo(Node):
         elif time.monotonic() >= self._next_type_check:
             self.check_types()
 
+    @property
+    def other_types(self) -> set[str]:
+        """Types of publishers on the topic that are not echoed."""
+        return self._other_types.types
+
     def check_types(self) -> None:
         """Look for publishers of other types (once subscribed)."""
         if self._sub is not None:
@@ -157,12 +161,8 @@ class Echo(Node):
         """Name each publisher whose type is not the echoed one (once per type)."""
         self._next_type_check = time.monotonic() + TYPE_CHECK_PERIOD_S
         echoed = msgtypes.type_name_of(self._cls)
-        for info in infos:
-            if info.topic_type == echoed or info.topic_type in self.other_types:
-                continue
-            self.other_types.add(info.topic_type)
-            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-            print(f'{PROG}: warning: {self.topic} has a publisher of {info.topic_type} '
+        for other, node in self._other_types.to_name(infos, echoed, time.monotonic()):
+            print(f'{PROG}: warning: {self.topic} has a publisher of {other} '
                   f'(node {node}) besides {echoed}: its messages are NOT echoed',
                   file=sys.stderr, flush=True)
 

@@ -138,6 +138,51 @@ def publisher_type_hash(infos: Iterable[Any]) -> str | None:
     return hashes.pop() if len(hashes) == 1 else None
 
 
+#: The node name rmw reports for an endpoint whose participant's node list it has not received
+#: yet (node names travel separately from the endpoints, on ``ros_discovery_info``).
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+#: How long [s] a publisher of another type waits for its node's name before it is named
+#: without one (a plain DDS writer has none).
+NODE_NAME_WAIT_S = 2.0
+
+
+class OtherTypePublishers:
+    """Publishers of a type other than the one a tool takes from a topic: each type is
+    collected in :attr:`types` when first seen and named once, with its node, by
+    :meth:`to_name`."""
+
+    def __init__(self) -> None:
+        #: Every other type seen on the topic.
+        self.types: set[str] = set()
+        self._first_seen: dict[str, float] = {}
+        self._named: set[str] = set()
+
+    def to_name(self, infos: Iterable[Any], taken: str, now: float) -> list[tuple[str, str]]:
+        """``(type, node)`` for each other type to name now: once its publisher's node name is
+        known, or without it (``'unknown'``) :data:`NODE_NAME_WAIT_S` after it was first seen.
+
+        ``infos``: ``node.get_publishers_info_by_topic``; ``taken``: the type the tool takes;
+        ``now``: a monotonic time [s].
+        """
+        nodes: dict[str, str | None] = {}
+        for info in infos:
+            if info.topic_type == taken or info.topic_type in self._named:
+                continue
+            self.types.add(info.topic_type)
+            self._first_seen.setdefault(info.topic_type, now)
+            if info.node_name != UNKNOWN_NODE_NAME:
+                nodes[info.topic_type] = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            else:
+                nodes.setdefault(info.topic_type, None)
+        out = []
+        for type_name, node in sorted(nodes.items()):
+            if node is None and now - self._first_seen[type_name] < NODE_NAME_WAIT_S:
+                continue
+            self._named.add(type_name)
+            out.append((type_name, node or 'unknown'))
+        return out
+
+
 # --------------------------------------------------------------------------------------
 # rosbags typestore: message definitions and computed hashes.
 _TYPESTORE: Any = None

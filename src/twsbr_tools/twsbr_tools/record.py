@@ -123,8 +123,9 @@ class TopicStats:
     dds_lost: int = 0
     #: Sample stamps other sample topics have and this one lacks (``--check-stamps``).
     stamp_lost: int = 0
-    #: Types of publishers on the topic that were not recorded (impostors).
-    other_types: set[str] = dataclasses.field(default_factory=set)
+    #: Publishers on the topic of types that are not recorded (impostors).
+    others: msgtypes.OtherTypePublishers = dataclasses.field(
+        default_factory=msgtypes.OtherTypePublishers)
 
     @property
     def lost(self) -> int:
@@ -251,12 +252,8 @@ class Recorder(Node):
 
     def _check_publisher_types(self, topic: str) -> None:
         stats = self.stats[topic]
-        for info in self.get_publishers_info_by_topic(topic):
-            other = info.topic_type
-            if other == stats.type_name or other in stats.other_types:
-                continue
-            stats.other_types.add(other)
-            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+        infos = self.get_publishers_info_by_topic(topic)
+        for other, node in stats.others.to_name(infos, stats.type_name, time.monotonic()):
             self.get_logger().error(
                 f'{topic}: a publisher of {other} (node {node}) besides the recorded type '
                 f'{stats.type_name}: its messages are NOT recorded')
@@ -455,8 +452,8 @@ def format_summary(path: Path, storage: str, stats: dict[str, TopicStats], secon
         for topic in sorted(stats):
             s = stats[topic]
             note = f'  ERROR {s.error}' if s.error else ''
-            if s.other_types:
-                note += f'  (not recorded: publishers of {", ".join(sorted(s.other_types))})'
+            if s.others.types:
+                note += f'  (not recorded: publishers of {", ".join(sorted(s.others.types))})'
             lines.append(
                 f'  {topic:<{width}}  {s.type_name:<{twidth}}  {s.received:>9}  {s.lost:>6}  '
                 f'{s.written:>9}' + note
@@ -478,8 +475,8 @@ def loss_lines(stats: dict[str, TopicStats], unrecorded: dict[str, list[str]]) -
         if s.received != s.written:
             out.append(f'{PROG}: NOT WRITTEN {s.received - s.written} of {s.received} '
                        f'messages on {topic}')
-        if s.other_types:
-            out.append(f'{PROG}: {topic}: publishers of {", ".join(sorted(s.other_types))} '
+        if s.others.types:
+            out.append(f'{PROG}: {topic}: publishers of {", ".join(sorted(s.others.types))} '
                        f'were NOT recorded (only {s.type_name})')
     for topic, types in sorted(unrecorded.items()):
         out.append(f'{PROG}: {topic}: NOT RECORDED, publishers of several types '
