@@ -13,6 +13,7 @@ input topic of the graph at a target rate and prints the rates it achieved as JS
 from __future__ import annotations
 
 import argparse
+import gc
 import heapq
 import json
 import math
@@ -133,6 +134,9 @@ class Probe(Node):
             Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS, self._on_command, DATA_QOS
         )
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, DIAGNOSTICS_QOS)
+        #: Largest wall-time gap [s] between raw measurements and the sample time [s] after it.
+        self.raw_gap = (0.0, math.nan)
+        self._last_raw: float | None = None
         self._delayed: list[tuple[float, int, JointState]] = []
         self._delay_lock = threading.Condition()
         self._delay_seq = 0
@@ -170,6 +174,10 @@ class Probe(Node):
         self._delayer.join(timeout=2.0)
 
     def _on_raw(self, msg: JointState) -> None:
+        now = time.monotonic()
+        if self._last_raw is not None and now - self._last_raw > self.raw_gap[0]:
+            self.raw_gap = (now - self._last_raw, stamp_ns(msg.header.stamp) * 1e-9)
+        self._last_raw = now
         self.fault.measurement(msg, stamp_ns(msg.header.stamp) * 1e-9, self.send, self)
 
     def _on_truth(self, msg: JointState) -> None:
@@ -183,6 +191,33 @@ class Probe(Node):
             name = status.name.rsplit("/", 1)[-1]
             self.diagnostics[name] = values_of(status)
             self.levels[name] = status.level[0] if isinstance(status.level, bytes) else status.level
+
+
+class GcPauses:
+    """The longest garbage collection [s] of this (the test's) process while in use: the
+    probe forwards every measurement, so a collection of the test process's large heap
+    stalls the loop. Entering also freezes what exists (``gc.freeze``), so the collections
+    during the run traverse only the run's own objects."""
+
+    def __init__(self) -> None:
+        self.longest = 0.0
+        self._start = 0.0
+
+    def _on_gc(self, phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            self._start = time.perf_counter()
+        else:
+            self.longest = max(self.longest, time.perf_counter() - self._start)
+
+    def __enter__(self) -> GcPauses:
+        gc.collect()
+        gc.freeze()
+        gc.callbacks.append(self._on_gc)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        gc.callbacks.remove(self._on_gc)
+        gc.unfreeze()
 
 
 def fault_scenario(directory: Path) -> Path:
@@ -283,41 +318,47 @@ def run_graph(
     logs = {}
     extra: dict[str, Any] = {}
     alive_at_end: dict[str, bool] = {}
-    try:
-        scenario = scenario or fault_scenario(log_dir)
-        for name, cmd in graph_processes(duration + 30.0, scenario).items():
-            logs[name] = (log_dir / f"{name}.log").open("w+")
-            procs[name] = subprocess.Popen(
-                cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT, text=True
-            )
-        deadline = time.monotonic() + duration + 60.0
-        def running() -> bool:  # past sample 0: the simulator's start-up is over
-            return bool(probe.psi) and probe.psi[-1][0] > 0.0
+    with GcPauses() as pauses:
+        try:
+            scenario = scenario or fault_scenario(log_dir)
+            for name, cmd in graph_processes(duration + 30.0, scenario).items():
+                logs[name] = (log_dir / f"{name}.log").open("w+")
+                procs[name] = subprocess.Popen(
+                    cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT, text=True
+                )
+            deadline = time.monotonic() + duration + 60.0
+            def running() -> bool:  # past sample 0: the simulator's start-up is over
+                return bool(probe.psi) and probe.psi[-1][0] > 0.0
 
-        while not running() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if during is not None and running():
-            extra = during(probe, procs)
-        # The simulator runs longer than ``duration``: the run is judged while the graph is
-        # still working (at its end the controller would rightly latch a stale estimate).
-        while time.monotonic() < deadline:
-            if probe.psi and probe.psi[-1][0] >= duration:
-                break
-            if probe.diagnostics.get("twsbr_sim", {}).get("finished") == "True":
-                break  # fell
-            if any(p.poll() is not None for p in procs.values()):
-                break
-            time.sleep(0.05)
-        time.sleep(1.5)  # one more diagnostics period of every node
-        alive_at_end = {name: p.poll() is None for name, p in procs.items()}
-    finally:
-        codes = stop_processes(procs)
-        spinning = False
-        spinner.join(timeout=5.0)
-        probe.stop()
-        executor.shutdown()
-        probe.destroy_node()
-        context.try_shutdown()
+            while not running() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if during is not None and running():
+                extra = during(probe, procs)
+            # The simulator runs longer than ``duration``: the run is judged while the graph is
+            # still working (at its end the controller would rightly latch a stale estimate).
+            while time.monotonic() < deadline:
+                if probe.psi and probe.psi[-1][0] >= duration:
+                    break
+                if probe.diagnostics.get("twsbr_sim", {}).get("finished") == "True":
+                    break  # fell
+                if any(p.poll() is not None for p in procs.values()):
+                    break
+                time.sleep(0.05)
+            time.sleep(1.5)  # one more diagnostics period of every node
+            alive_at_end = {name: p.poll() is None for name, p in procs.items()}
+        finally:
+            codes = stop_processes(procs)
+            spinning = False
+            spinner.join(timeout=5.0)
+            probe.stop()
+            executor.shutdown()
+            probe.destroy_node()
+            context.try_shutdown()
+    gap, after = probe.raw_gap
+    # On stderr, which pytest shows with a failure: whether the test process stalled the loop.
+    print(f"fault harness: longest gap between raw measurements at the probe {gap:.3f} s "
+          f"(before sample time {after:.3f} s); longest garbage collection of the test "
+          f"process {pauses.longest:.3f} s", file=sys.stderr)
     stderr = {}
     for name, handle in logs.items():
         handle.seek(0)
