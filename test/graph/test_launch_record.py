@@ -174,7 +174,7 @@ def test_missing_samples_warns_with_counts() -> None:
     # 168 samples never arrived, 5 lack their estimate: as the real-time run of the issue.
     gappy = {ns: m for ns, m in full.items() if not 1000 <= ns // STEP_NS < 1168}
     for k in range(5):
-        gappy[k * STEP_NS] = launch.ALL_TOPICS & ~(1 << 3)
+        gappy[k * STEP_NS] = launch.ALL_TOPICS & ~dict(launch.TOPIC_BITS)[topics.ESTIMATED_STATE]
     text = launch.missing_samples(_fake_monitor(gappy), STEP_NS, 10 * 10**9)
     assert text.startswith('metrics from 1833 of 2001 samples (168 without ground truth, '
                            '5 more incomplete; received: ')

@@ -104,9 +104,11 @@ PROG = 'twsbr-launch'
 EXIT_NODE_FAILED = 1
 EXIT_CONFIG = 2
 
-# Bits of the topics that contribute to a row.
-_GT, _SLOPE, _MEAS, _EST, _EST_SLOPE, _REF, _EFFORT, _SLIDING = (1 << i for i in range(8))
-ALL_TOPICS = (1 << 8) - 1
+#: The bit of each monitored topic in a row's mask, in the order of
+#: :data:`twsbr_common.series.SERIES_TOPICS`; a complete row has them all.
+TOPIC_BITS = tuple((topic, 1 << i) for i, topic in enumerate(SERIES_TOPICS))
+ALL_TOPICS = (1 << len(TOPIC_BITS)) - 1
+_GT = dict(TOPIC_BITS)[topics.GROUND_TRUTH_STATE]
 #: The message class of each monitored topic, from its type in
 #: :data:`twsbr_common.series.SERIES_TOPICS` (a type added there must be added here).
 MONITORED_TYPES = {
@@ -114,12 +116,6 @@ MONITORED_TYPES = {
             'trajectory_msgs/msg/JointTrajectory': JointTrajectory}[type_name]
     for topic, (type_name, _first, _extract) in SERIES_TOPICS.items()
 }
-TOPIC_BITS = (
-    (topics.GROUND_TRUTH_STATE, _GT), (topics.GROUND_TRUTH_SLOPE, _SLOPE),
-    (topics.MEASURED_POSITIONS, _MEAS), (topics.ESTIMATED_STATE, _EST),
-    (topics.ESTIMATED_SLOPE, _EST_SLOPE), (topics.REFERENCE, _REF),
-    (topics.CONTROL_EFFORT, _EFFORT), (topics.SLIDING_VARIABLES, _SLIDING),
-)
 
 
 #: twsbr-record's handshake topic when the launcher records a bag; the monitor relays it.

@@ -26,13 +26,13 @@ def cdr_stamp_ns(data: bytes | memoryview) -> int | None:
     header at a fixed offset (4: sec, 8: nanosec), in the byte order the header names;
     nothing of variable length is parsed.
     """
-    head = bytes(data[:12])
-    if len(head) < 12:
+    if len(data) < 12:
         return None
-    if head[:2] == _CDR_LE:
-        sec, nanosec = struct.unpack('<iI', head[4:12])
-    elif head[:2] == _CDR_BE:
-        sec, nanosec = struct.unpack('>iI', head[4:12])
+    kind = bytes(data[:2])
+    if kind == _CDR_LE:
+        sec, nanosec = struct.unpack_from('<iI', data, 4)
+    elif kind == _CDR_BE:
+        sec, nanosec = struct.unpack_from('>iI', data, 4)
     else:
         return None
     return sec * NS_PER_S + nanosec
