@@ -1,5 +1,6 @@
-"""twsbr_bringup.processes.stop_processes on real child processes: SIGINT first; a process
-that hangs is asked for its stacks (SIGUSR1), then terminated, then killed."""
+"""twsbr_bringup.processes on real child processes: which exited early; stop_processes sends
+SIGINT first, and a process that hangs is asked for its stacks (SIGUSR1), then terminated,
+then killed."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import sys
 
 import pytest
 
-from twsbr_bringup.processes import stop_processes
+from twsbr_bringup.processes import exited_early, stop_processes
 
 #: A child that installs its handlers, says so, and sleeps; ``IGNORE`` names the signals it
 #: ignores (a node hung at shutdown ignores SIGINT in effect).
@@ -63,3 +64,20 @@ def test_each_process_is_stopped_and_the_hung_ones_say_where(
         for stream in (p.stdout, p.stderr):
             if stream is not None:
                 stream.close()
+
+
+def test_a_simulator_that_ends_the_run_is_not_a_node_that_exited_early() -> None:
+    # The launcher looks at the simulator, then at the others: a simulator that ends the run
+    # between the two looks (a clean-clone CI run) is its normal end, not an early exit.
+    def start(code: str) -> subprocess.Popen[bytes]:
+        return subprocess.Popen([sys.executable, '-c', code])
+
+    procs = {'sim': start('pass'), 'observer': start('raise SystemExit(3)'),
+             'controller': start('import time; time.sleep(30)')}
+    try:
+        procs['sim'].wait(10)
+        procs['observer'].wait(10)
+        assert exited_early(procs) == {'observer': 3}
+    finally:
+        procs['controller'].kill()
+        procs['controller'].wait(10)

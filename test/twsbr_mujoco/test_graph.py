@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
-from twsbr_bringup.processes import stop_processes
+from twsbr_bringup.processes import exited_early, stop_processes
 from twsbr_core.loop import COLUMNS
 from twsbr_core.models import make_model
 from twsbr_core.scenario import load_scenario
@@ -78,7 +78,7 @@ def _run_graph(ros_env: dict[str, str], tmp_path: Path, commands: dict[str, list
                                            stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + timeout
         while procs['sim'].poll() is None and time.monotonic() < deadline:
-            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            dead = exited_early(procs)
             assert not dead, f'node(s) died: {dead}'
             time.sleep(0.05)
         assert procs['sim'].returncode == 0, 'MuJoCo plant did not finish in time'

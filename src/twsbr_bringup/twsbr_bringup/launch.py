@@ -62,7 +62,7 @@ from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_bringup.container import GRAPH, BagRecorder, compose
-from twsbr_bringup.processes import stop_processes
+from twsbr_bringup.processes import exited_early, stop_processes
 from twsbr_common import topics
 from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
@@ -448,8 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(f'twsbr-launch: sim exited with status {sim_code}', file=sys.stderr)
                     status = EXIT_NODE_FAILED
                 break
-            everyone = {**procs, **recorder}
-            dead = {n: p.returncode for n, p in everyone.items() if p.poll() is not None}
+            dead = exited_early({**procs, **recorder})
             if dead:
                 print(f'twsbr-launch: node(s) exited early: {dead}', file=sys.stderr)
                 status = EXIT_NODE_FAILED

@@ -1,5 +1,6 @@
-"""Stopping child node processes: SIGINT, then (for the ones that hang) their stacks, SIGTERM
-and SIGKILL. One helper for ``twsbr-launch`` and the tests' graph harnesses.
+"""Child node processes: which of them exited early, and stopping them (SIGINT, then for the
+ones that hang their stacks, SIGTERM and SIGKILL). One helper for ``twsbr-launch`` and the
+tests' graph harnesses.
 
 A twsbr node exits on SIGINT within a second or two (its executor stops, it destroys its
 node). One that does not is hung somewhere: it is asked for each thread's Python stack first
@@ -25,6 +26,16 @@ SIGKILL_TIMEOUT_S = 5.0
 STACKS_S = 0.5
 #: Seconds gdb gets to attach to a hung process and print its native stacks.
 NATIVE_STACKS_TIMEOUT_S = 60.0
+
+
+def exited_early(processes: Mapping[str, subprocess.Popen[bytes]]) -> dict[str, int]:
+    """Name -> exit status of each process, other than the simulator, that has exited.
+
+    The simulator ends a run (a harness reads its status first); it may exit between that
+    look and this one, and a normal end must not be reported as a node that died early.
+    """
+    return {name: p.returncode for name, p in processes.items()
+            if name != 'sim' and p.poll() is not None}
 
 
 def print_native_stacks(name: str, pid: int) -> None:
