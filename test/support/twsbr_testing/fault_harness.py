@@ -115,6 +115,25 @@ def assert_balanced(result: RunResult) -> None:
     assert result.psi_final_max < BALANCED_PSI, result.psi_final_max
 
 
+class LongestGap:
+    """The longest wall-time gap [s] between two messages of one topic, and the sample time
+    [s] the run was at when it ended (where in the run the loop stalled)."""
+
+    def __init__(self) -> None:
+        self.gap = 0.0
+        self.at = math.nan
+        self._last: float | None = None
+
+    def mark(self, now: float, t: float) -> None:
+        """A message arrived at wall time ``now`` [s]; the run is at sample time ``t`` [s]."""
+        if self._last is not None and now - self._last > self.gap:
+            self.gap, self.at = now - self._last, t
+        self._last = now
+
+    def text(self) -> str:
+        return f"{self.gap:.3f} s (ending at t = {self.at:.3f} s)"
+
+
 class Probe(Node):
     """Forwards measurements through a fault; records ground truth, commands, diagnostics."""
 
@@ -134,9 +153,12 @@ class Probe(Node):
             Float64MultiArray, topics.WHEEL_EFFORT_COMMANDS, self._on_command, DATA_QOS
         )
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, DIAGNOSTICS_QOS)
-        #: Largest wall-time gap [s] between raw measurements and the sample time [s] after it.
-        self.raw_gap = (0.0, math.nan)
-        self._last_raw: float | None = None
+        # Where a stall of the loop was: the measurements this probe forwards (the simulator and
+        # this process), the observer's estimates, the controller's commands.
+        self.create_subscription(JointState, topics.ESTIMATED_STATE, self._on_estimate,
+                                 DATA_QOS, raw=True)
+        self.gaps = {"raw measurements": LongestGap(), topics.ESTIMATED_STATE: LongestGap(),
+                     topics.WHEEL_EFFORT_COMMANDS: LongestGap()}
         self._delayed: list[tuple[float, int, JointState]] = []
         self._delay_lock = threading.Condition()
         self._delay_seq = 0
@@ -174,16 +196,22 @@ class Probe(Node):
         self._delayer.join(timeout=2.0)
 
     def _on_raw(self, msg: JointState) -> None:
-        now = time.monotonic()
-        if self._last_raw is not None and now - self._last_raw > self.raw_gap[0]:
-            self.raw_gap = (now - self._last_raw, stamp_ns(msg.header.stamp) * 1e-9)
-        self._last_raw = now
-        self.fault.measurement(msg, stamp_ns(msg.header.stamp) * 1e-9, self.send, self)
+        t = stamp_ns(msg.header.stamp) * 1e-9
+        self.gaps["raw measurements"].mark(time.monotonic(), t)
+        self.fault.measurement(msg, t, self.send, self)
+
+    def _now_t(self) -> float:
+        """The sample time [s] of the last ground truth (NaN before the first)."""
+        return self.psi[-1][0] if self.psi else math.nan
+
+    def _on_estimate(self, data: bytes) -> None:
+        self.gaps[topics.ESTIMATED_STATE].mark(time.monotonic(), self._now_t())
 
     def _on_truth(self, msg: JointState) -> None:
         self.psi.append((stamp_ns(msg.header.stamp) * 1e-9, msg.position[1]))
 
     def _on_command(self, msg: Float64MultiArray) -> None:
+        self.gaps[topics.WHEEL_EFFORT_COMMANDS].mark(time.monotonic(), self._now_t())
         self.commands.append(tuple(msg.data))
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
@@ -354,11 +382,11 @@ def run_graph(
             executor.shutdown()
             probe.destroy_node()
             context.try_shutdown()
-    gap, after = probe.raw_gap
-    # On stderr, which pytest shows with a failure: whether the test process stalled the loop.
-    print(f"fault harness: longest gap between raw measurements at the probe {gap:.3f} s "
-          f"(before sample time {after:.3f} s); longest garbage collection of the test "
-          f"process {pauses.longest:.3f} s", file=sys.stderr)
+    # On stderr, which pytest shows with a failure: whether the test process stalled the loop,
+    # and if not, after which hop messages stopped.
+    gaps = ", ".join(f"{name} {gap.text()}" for name, gap in probe.gaps.items())
+    print(f"fault harness: longest gaps at the probe: {gaps}; longest garbage collection of "
+          f"the test process {pauses.longest:.3f} s", file=sys.stderr)
     stderr = {}
     for name, handle in logs.items():
         handle.seek(0)
