@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    flock /tmp/twsbr-rt.lock .venv/bin/python bench/controller_startup.py [--runs 5]
+    flock /tmp/twsbr-rt.lock .venv/bin/python bench/controller_startup.py [--runs 10] [--json FILE]
 
 1. **Phases**, each in a fresh interpreter (``--runs`` times): ``import`` of
    ``twsbr_controller.controller_node`` (rclpy, numpy, the core with numba), ``construct``
@@ -15,9 +15,16 @@ Run from the repository root::
    from ``Popen`` to its first ``wheel_effort_commands`` is what a restarted controller costs
    the robot (its wheels get no command meanwhile; the simulator zeroes them after 0.2 s).
 
-Both are measured twice in one run: ``cold`` with an empty design cache (each process designs
-the law and imports scipy.signal: the start-up before ``twsbr_controller.design_cache``) and
-``warm`` with the cache a previous start wrote (a restart).
+Both are measured in one run with ``cold``, an empty design cache (each process designs the
+law and imports scipy.signal: the start-up before ``twsbr_controller.design_cache``), and
+``warm``, the cache a previous start wrote (a restart); the restart once more with Fast DDS's
+default participant announcements (every 3 s instead of the nodes' 200 ms: the nodes' profile
+without its announcement period), the "before" of that part of
+``twsbr_common/fastdds_profiles.xml``. Each
+in-graph series runs in its own process (a process reads the Fast DDS profile once).
+
+``--json FILE`` writes the figures (``bench/results/controller_startup.json``);
+``--readme README.md`` rewrites the README's block from that file.
 
 Every ROS process uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and ``ROS_DOMAIN_ID`` from
 the environment (default 120). Real time on a shared machine: hold ``/tmp/twsbr-rt.lock``.
@@ -28,12 +35,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import statistics
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+from pathlib import Path
+from xml.etree import ElementTree
 
 PHASES = r"""
 import json, time
@@ -136,30 +146,156 @@ def in_graph(env: dict[str, str], runs: int) -> list[float]:
     return delays
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--runs", type=int, default=5, help="runs of each (%(default)s)")
-    args = parser.parse_args(argv)
+#: The README block of :func:`markdown` (``--readme``; test/test_bench_startup.py checks it).
+README_BEGIN = "<!-- startup-bench:begin -->"
+README_END = "<!-- startup-bench:end -->"
+#: Issue 15: a restarted controller commands within this many seconds of its process start.
+TARGET_S = 1.0
+#: The committed figures (``--json bench/results/controller_startup.json``).
+RESULTS = Path(__file__).resolve().with_name("results") / "controller_startup.json"
+#: The in-graph runs, in the block's order: (key, design cache, participant announcements).
+IN_GRAPH = (
+    ("cold", "cold", "profile"),
+    ("warm", "warm", "profile"),
+    ("warm_default_announcements", "warm", "default"),
+)
+LABELS = {
+    "cold": "first start (no design cache), nodes' Fast DDS profile",
+    "warm": "restart (design cache), nodes' Fast DDS profile",
+    "warm_default_announcements": "restart, participant announcements at Fast DDS's default "
+                                  "(every 3 s)",
+}
+
+
+def default_announcements_profile(directory: str) -> str:
+    """The nodes' Fast DDS profile without its announcement period (every 3 s, Fast DDS's
+    default; everything else kept): the "before" of the 200 ms period, in one run."""
+    from twsbr_common.qos import FASTDDS_PROFILES_FILE
+
+    tree = ElementTree.parse(FASTDDS_PROFILES_FILE)
+    namespace = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
+    config = tree.getroot().find(f".//{namespace}discovery_config")
+    announcement = None if config is None else config.find(f"{namespace}leaseAnnouncement")
+    assert config is not None and announcement is not None, "no announcement period to drop"
+    config.remove(announcement)
+    path = os.path.join(directory, "default_announcements.xml")
+    tree.write(path, xml_declaration=True, encoding="UTF-8")
+    return path
+
+
+def _machine() -> str:
+    return (f"{platform.platform()}; cpu count {os.cpu_count()}; "
+            f"python {platform.python_version()}")
+
+
+def measure(runs: int) -> dict[str, object]:
+    """Every figure of the block: phases and in-graph delays [s], ``runs`` of each."""
+    from twsbr_common.qos import FASTDDS_PROFILES_ENV
+
     base = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     base.setdefault("ROS_DOMAIN_ID", "120")
-    print(f"load average {os.getloadavg()[0]:.2f} (before); {args.runs} runs")
+    for name in FASTDDS_PROFILES_ENV:  # the nodes' profile unless a run says otherwise
+        base.pop(name, None)
+    fig: dict[str, object] = {"runs": runs, "machine": _machine(),
+                              "load_before": round(os.getloadavg()[0], 2)}
+    print(f"load average {fig['load_before']} (before); {runs} runs")
+    phase_rows: dict[str, dict[str, dict[str, float]]] = {}
+    first_command: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory() as warm_dir:
-        for label in ("cold", "warm"):
-            env = dict(base)
-            if label == "cold":  # a cache that can be neither read nor written
-                env["TWSBR_CACHE_DIR"] = os.path.join(os.devnull, "twsbr")
-            else:
-                env["TWSBR_CACHE_DIR"] = warm_dir
-                phases(env)  # writes the cache
-            rows = [phases(env) for _ in range(args.runs)]
+        envs = {
+            "cold": dict(base, TWSBR_CACHE_DIR=os.path.join(os.devnull, "twsbr")),  # unusable
+            "warm": dict(base, TWSBR_CACHE_DIR=warm_dir),
+        }
+        phases(envs["warm"])  # writes the cache
+        for label, env in envs.items():
+            rows = [phases(env) for _ in range(runs)]
+            phase_rows[label] = {}
             for key in ("import", "construct", "first_sample"):
                 values = [r[key] for r in rows]
+                phase_rows[label][key] = {"median": round(statistics.median(values), 3),
+                                          "max": round(max(values), 3)}
                 print(f"{label} {key:>13}: median {statistics.median(values):.3f} s, "
                       f"max {max(values):.3f} s")
-            delays = in_graph(env, args.runs)
-            print(f"{label} first command after Popen: median {statistics.median(delays):.3f} s,"
+        default_profile = default_announcements_profile(warm_dir)
+        for key, cache, announcements in IN_GRAPH:
+            env = dict(envs[cache])
+            if announcements == "default":
+                env.update(dict.fromkeys(FASTDDS_PROFILES_ENV, default_profile))
+            delays = in_graph_process(env, runs)
+            first_command[key] = [round(d, 3) for d in delays]
+            print(f"{key} first command after Popen: median {statistics.median(delays):.3f} s,"
                   f" max {max(delays):.3f} s ({', '.join(f'{d:.2f}' for d in delays)})")
-    print(f"load average {os.getloadavg()[0]:.2f} (after)")
+    fig["phases"] = phase_rows
+    fig["first_command_s"] = first_command
+    fig["load_after"] = round(os.getloadavg()[0], 2)
+    print(f"load average {fig['load_after']} (after)")
+    return fig
+
+
+def in_graph_process(env: dict[str, str], runs: int) -> list[float]:
+    """:func:`in_graph` in a child process: its own participant reads the Fast DDS profile of
+    ``env`` (a process reads it once, at its first participant), as the controller does."""
+    out = subprocess.run([sys.executable, __file__, "--in-graph-child", str(runs)], env=env,
+                         capture_output=True, text=True, timeout=120 + 30 * runs, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def markdown(fig: dict) -> str:
+    """The README block of one run's figures (``--json`` output)."""
+    lines = [
+        README_BEGIN,
+        f"One run of `bench/controller_startup.py` ({fig['machine']}; load average "
+        f"{fig['load_before']} before, {fig['load_after']} after), "
+        "`bench/results/controller_startup.json`. Phases in a fresh interpreter, median (max) "
+        f"of {fig['runs']}:",
+        "",
+        "| start | import [s] | construction [s] | first sample [s] |",
+        "|---|---|---|---|",
+    ]
+    for label, rows in fig["phases"].items():
+        cells = " | ".join(f"{rows[k]['median']:.3f} ({rows[k]['max']:.3f})"
+                           for k in ("import", "construct", "first_sample"))
+        lines.append(f"| {label} | {cells} |")
+    lines += [
+        "",
+        "In the graph: seconds from `Popen` of `controller_node` to its first "
+        "`wheel_effort_commands` (this process plays observer and reference at 200 Hz):",
+        "",
+        f"| start | runs | median [s] | max [s] | within {TARGET_S:g} s |",
+        "|---|---|---|---|---|",
+    ]
+    for key, delays in fig["first_command_s"].items():
+        within = sum(1 for d in delays if d <= TARGET_S)
+        lines.append(f"| {LABELS[key]} | {len(delays)} | {statistics.median(delays):.2f} | "
+                     f"{max(delays):.2f} | {within} of {len(delays)} |")
+    lines.append(README_END)
+    return "\n".join(lines)
+
+
+def write_readme(readme: Path, block: str) -> None:
+    """Replace the :func:`markdown` block of ``readme`` with ``block``."""
+    text = readme.read_text(encoding="utf-8")
+    i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
+    readme.write_text(text[:i] + block + text[j:], encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10, help="runs of each (%(default)s)")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="write the figures to FILE")
+    parser.add_argument("--readme", type=Path, metavar="README",
+                        help=f"rewrite README's startup-bench block from {RESULTS.name}, no run")
+    parser.add_argument("--in-graph-child", type=int, metavar="RUNS", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.in_graph_child is not None:
+        print(json.dumps(in_graph(dict(os.environ), args.in_graph_child)))
+        return 0
+    if args.readme is not None:
+        write_readme(args.readme, markdown(json.loads(RESULTS.read_text())))
+        return 0
+    fig = measure(args.runs)
+    if args.json is not None:
+        args.json.write_text(json.dumps(fig, indent=2) + "\n")
     return 0
 
 

@@ -3,27 +3,13 @@ figure issue 13 asks for."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
-from twsbr_testing.paths import README
-
-BENCH = Path(__file__).resolve().parents[1] / 'bench'
-
-
-def _bench_graph():  # noqa: ANN202 - a module loaded from its file (bench/ is no package)
-    spec = importlib.util.spec_from_file_location('bench_graph', BENCH / 'graph.py')
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+from twsbr_testing.paths import README, bench_module
 
 
 def test_readme_graph_bench_block_is_the_committed_figures() -> None:
-    graph = _bench_graph()
+    graph = bench_module('graph.py')
     text = README.read_text(encoding='utf-8')
     block = text[text.index(graph.README_BEGIN):text.index(graph.README_END)
                  + len(graph.README_END)]
@@ -31,7 +17,7 @@ def test_readme_graph_bench_block_is_the_committed_figures() -> None:
 
 
 def test_figures_name_what_issue_13_asks_for_and_the_block_shows_both_modes() -> None:
-    graph = _bench_graph()
+    graph = bench_module('graph.py')
     cpu_p = {'sim': 300.0, 'observer': 400.0, 'reference': 200.0, 'controller': 400.0}
     composed = [graph.Lockstep(4001, 2.0, r, {'container': 500.0}) for r in (1900.0, 2000.0)]
     processes = [graph.Lockstep(4001, 4.0, r, cpu_p) for r in (900.0, 1000.0)]

@@ -5,7 +5,7 @@ from __future__ import annotations
 from twsbr_common.recovery import RESTART_BACK_S, RESTART_QUIET_S
 from twsbr_core.observer import MAX_INTERVAL_S
 from twsbr_offline.metrics import METRICS_BEGIN, METRICS_END, metrics_markdown
-from twsbr_testing.paths import README
+from twsbr_testing.paths import README, bench_module
 
 
 def test_readme_shows_the_two_commands():
@@ -21,12 +21,9 @@ def test_metrics_table_and_bounds_are_current():
 
 def test_mpc_bench_block_renders_its_results() -> None:
     """The bench-mpc block is bench/mpc.py's rendering of the committed bench/mpc.json."""
-    import importlib.util
     import json
 
-    spec = importlib.util.spec_from_file_location("bench_mpc", README.parent / "bench" / "mpc.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_module("mpc.py")
     text = README.read_text(encoding="utf-8")
     section = text[text.index(bench.BEGIN) : text.index(bench.END) + len(bench.END)]
     assert section == bench.render(json.loads(bench.RESULTS.read_text(encoding="utf-8")))

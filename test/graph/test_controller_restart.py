@@ -27,8 +27,9 @@ pytestmark = pytest.mark.ros
 
 #: Plant time [s] at which the controller is killed.
 KILL_AT_S = 1.5
-#: Wall time [s] from the restarted controller's process start to its first wheel command on
-#: the shared 2-core machine (`bench/controller_startup.py` measures it: about 1.3 s).
+#: Wall time [s] from the restarted controller's process start to its first wheel command, a
+#: bound on a loaded machine (`bench/controller_startup.py` measures it: the README's
+#: startup-bench block).
 COMMANDING_WITHIN_S = 10.0
 
 
