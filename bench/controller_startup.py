@@ -20,8 +20,8 @@ law and imports scipy.signal: the start-up before ``twsbr_controller.design_cach
 ``warm``, the cache a previous start wrote (a restart); the restart once more with Fast DDS's
 default participant announcements (every 3 s instead of the nodes' 200 ms: the nodes' profile
 without its announcement period), the "before" of that part of
-``twsbr_common/fastdds_profiles.xml``. Each
-in-graph series runs in its own process (a process reads the Fast DDS profile once).
+``twsbr_common/fastdds_profiles.xml``. Each in-graph series runs in its own process (a
+process reads the Fast DDS profile once).
 
 ``--json FILE`` writes the figures (``bench/results/controller_startup.json``);
 ``--readme README.md`` rewrites the README's block from that file.
