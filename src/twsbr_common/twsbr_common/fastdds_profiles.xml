@@ -2,19 +2,21 @@
 <!-- Fast DDS profile of the twsbr processes (twsbr_common.qos.use_fastdds_profiles): the
      nodes, twsbr-launch, the tools, the tests.
 
-     Participants receive over UDP only (the unicast locators below), not over shared memory.
-     Fast DDS opens another participant's shared-memory port on its first send to it and checks
-     the port's health first; a port whose listener is idle fails the check for up to a third
-     of a second after each watchdog pass, and the sender then sleeps port_wait_timeout_ms
-     (333 ms by default) holding its participant's send mutex: every write of that process
-     waits, in rclpy with the GIL held. That was the real-time loop's 0.2-0.35 s outages in the
-     fault suite (one run in about 40): a sleep catcher (LD_PRELOAD) counted 9 such 333 ms
-     sleeps in the node processes of one pass of test/graph/test_fault_injection.py, and none
-     with these locators. rmw_fastrtps with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST still
-     adds its shared-memory transport, so a process with Fast DDS's defaults (a stock ros2
-     CLI) is sent to over shared memory; twsbr's own processes are not. The cost: 5-14 % of
-     the four-process lockstep throughput in two pairs of runs; composed nodes (one process)
-     use no transport.
+     Participants receive their data over UDP (the unicast locators below), not over shared
+     memory. Discovery keeps Fast DDS's locators (with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+     rmw_fastrtps gives it UDP only, with SUBNET it multicasts, with a discovery server it does
+     not: a metatraffic locator list given here would change that). Fast DDS opens another
+     participant's shared-memory port on its first send to it and checks the port's health
+     first; a port whose listener is idle fails the check for up to a third of a second after
+     each watchdog pass, and the sender then sleeps port_wait_timeout_ms (333 ms by default)
+     holding its participant's send mutex: every write of that process waits, in rclpy with the
+     GIL held. That was the real-time loop's 0.2-0.35 s outages in the fault suite (one run in
+     about 40): a sleep catcher (LD_PRELOAD) counted 9 such 333 ms sleeps in the node processes
+     of one pass of test/graph/test_fault_injection.py, and none with these locators (in that
+     file and the controller-restart test). rmw_fastrtps still adds its shared-memory
+     transport, so a process with Fast DDS's defaults (a stock ros2 CLI) is sent to over shared
+     memory; twsbr's own processes are not. The cost: 5-14 % of the four-process lockstep
+     throughput in two pairs of runs; composed nodes (one process) use no transport.
 
      Participants announce themselves every 200 ms instead of Fast DDS's default 3 s. A new
      participant (a restarted controller) is usually matched from its first announcements;
@@ -38,9 +40,6 @@
           <locator><udpv4/></locator>
         </defaultUnicastLocatorList>
         <builtin>
-          <metatrafficUnicastLocatorList>
-            <locator><udpv4/></locator>
-          </metatrafficUnicastLocatorList>
           <discovery_config>
             <leaseAnnouncement>
               <sec>0</sec>

@@ -64,7 +64,7 @@ LATCHED_QOS = QoSProfile(
 )
 
 
-#: Fast DDS XML profile of the twsbr processes: they receive over UDP, not shared memory,
+#: Fast DDS XML profile of the twsbr processes: they receive data over UDP, not shared memory,
 #: announce themselves every 200 ms, and their reliable writers heartbeat every 100 ms (the
 #: file says why). Fast DDS 2.x reads it from ``FASTRTPS_DEFAULT_PROFILES_FILE`` (3.x:
 #: ``FASTDDS_DEFAULT_PROFILES_FILE``) when the process creates its first participant.
