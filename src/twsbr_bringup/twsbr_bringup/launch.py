@@ -397,7 +397,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    use_fastdds_profiles(os.environ)  # the monitor's participant, as the nodes' (and theirs)
+    use_fastdds_profiles(os.environ)  # the monitor's participant; the nodes inherit it
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     monitor = Monitor(context, wait_for_bag=args.record)

@@ -27,16 +27,21 @@ class StallWatch:
         self.period = period
         self.worst = 0.0
         self._stop = threading.Event()
+        self._watching = threading.Event()
         self._thread = threading.Thread(target=self._watch, daemon=True)
 
     def _watch(self) -> None:
         while not self._stop.is_set():
             start = time.monotonic()
+            self._watching.set()
             time.sleep(self.period)
             self.worst = max(self.worst, time.monotonic() - start - self.period)
 
     def __enter__(self) -> StallWatch:
+        # Only once the thread is in its first sleep: a stall before it started would be
+        # missed (a clean-clone CI run: the test process stopped right after the start).
         self._thread.start()
+        self._watching.wait(timeout=5.0)
         return self
 
     def __exit__(self, *exc: object) -> None:
