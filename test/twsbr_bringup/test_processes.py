@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from twsbr_bringup.processes import exited_early, stop_processes
+from twsbr_bringup.processes import NATIVE_FRAMES, exited_early, stop_processes
 
 #: A child that installs its handlers, says so, and sleeps; ``IGNORE`` names the signals it
 #: ignores (a node hung at shutdown ignores SIGINT in effect).
@@ -60,6 +60,8 @@ def test_each_process_is_stopped_and_the_hung_ones_say_where(
         for name in ('hangs', 'stubborn'):
             assert f'native stacks of {name} (pid {procs[name].pid})' in native, native
         assert 'native stacks of stops' not in native and 'Thread 1' in native, native
+        # The innermost frames only (a failure message keeps the end of the output).
+        assert '#0 ' in native and f'#{NATIVE_FRAMES} ' not in native, native
     for p in procs.values():
         for stream in (p.stdout, p.stderr):
             if stream is not None:

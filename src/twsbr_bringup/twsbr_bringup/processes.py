@@ -26,6 +26,9 @@ SIGKILL_TIMEOUT_S = 5.0
 STACKS_S = 0.5
 #: Seconds gdb gets to attach to a hung process and print its native stacks.
 NATIVE_STACKS_TIMEOUT_S = 60.0
+#: Innermost frames of each native stack printed: where it waits, not the interpreter below
+#: (a clean-clone CI run's message kept the last 4000 characters of 36-frame stacks only).
+NATIVE_FRAMES = 14
 
 
 def exited_early(processes: Mapping[str, subprocess.Popen[bytes]]) -> dict[str, int]:
@@ -39,13 +42,15 @@ def exited_early(processes: Mapping[str, subprocess.Popen[bytes]]) -> dict[str, 
 
 
 def print_native_stacks(name: str, pid: int) -> None:
-    """Print the native (C/C++) stack of each thread of process ``pid`` to stderr, if gdb is
-    installed: a hang inside rclpy, rcl or the DDS is below the Python stacks."""
+    """Print the innermost :data:`NATIVE_FRAMES` native (C/C++) frames of each thread of process
+    ``pid`` to stderr, if gdb is installed: a hang inside rclpy, rcl or the DDS is below the
+    Python stacks."""
     gdb = shutil.which('gdb')
     if gdb is None:
         return
     try:
-        out = subprocess.run([gdb, '-p', str(pid), '-batch', '-nx', '-ex', 'thread apply all bt'],
+        out = subprocess.run([gdb, '-p', str(pid), '-batch', '-nx', '-ex',
+                              f'thread apply all bt {NATIVE_FRAMES}'],
                              capture_output=True, text=True, timeout=NATIVE_STACKS_TIMEOUT_S,
                              check=False).stdout
     except (OSError, subprocess.TimeoutExpired) as exc:
