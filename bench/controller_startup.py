@@ -17,11 +17,8 @@ Run from the repository root::
 
 Both are measured in one run with ``cold``, an empty design cache (each process designs the
 law and imports scipy.signal: the start-up before ``twsbr_controller.design_cache``), and
-``warm``, the cache a previous start wrote (a restart); the restart once more with Fast DDS's
-default participant announcements (every 3 s instead of the nodes' 200 ms: the nodes' profile
-without its announcement period), the "before" of that part of
-``twsbr_common/fastdds_profiles.xml``. Each in-graph series runs in its own process (a
-process reads the Fast DDS profile once).
+``warm``, the cache a previous start wrote (a restart). Each in-graph series runs in its own
+process (a process reads the Fast DDS profile once).
 
 ``--json FILE`` writes the figures (``bench/results/controller_startup.json``);
 ``--readme README.md`` rewrites the README's block from that file.
@@ -43,7 +40,6 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from xml.etree import ElementTree
 
 PHASES = r"""
 import json, time
@@ -157,30 +153,11 @@ RESULTS = Path(__file__).resolve().with_name("results") / "controller_startup.js
 IN_GRAPH = (
     ("cold", "cold", "profile"),
     ("warm", "warm", "profile"),
-    ("warm_default_announcements", "warm", "default"),
 )
 LABELS = {
     "cold": "first start (no design cache), nodes' Fast DDS profile",
     "warm": "restart (design cache), nodes' Fast DDS profile",
-    "warm_default_announcements": "restart, participant announcements at Fast DDS's default "
-                                  "(every 3 s)",
 }
-
-
-def default_announcements_profile(directory: str) -> str:
-    """The nodes' Fast DDS profile without its announcement period (every 3 s, Fast DDS's
-    default; everything else kept): the "before" of the 200 ms period, in one run."""
-    from twsbr_common.qos import FASTDDS_PROFILES_FILE
-
-    tree = ElementTree.parse(FASTDDS_PROFILES_FILE)
-    namespace = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
-    config = tree.getroot().find(f".//{namespace}discovery_config")
-    announcement = None if config is None else config.find(f"{namespace}leaseAnnouncement")
-    assert config is not None and announcement is not None, "no announcement period to drop"
-    config.remove(announcement)
-    path = os.path.join(directory, "default_announcements.xml")
-    tree.write(path, xml_declaration=True, encoding="UTF-8")
-    return path
 
 
 def _machine() -> str:
@@ -216,11 +193,8 @@ def measure(runs: int) -> dict[str, object]:
                                           "max": round(max(values), 3)}
                 print(f"{label} {key:>13}: median {statistics.median(values):.3f} s, "
                       f"max {max(values):.3f} s")
-        default_profile = default_announcements_profile(warm_dir)
-        for key, cache, announcements in IN_GRAPH:
+        for key, cache, _profile in IN_GRAPH:
             env = dict(envs[cache])
-            if announcements == "default":
-                env.update(dict.fromkeys(FASTDDS_PROFILES_ENV, default_profile))
             delays = in_graph_process(env, runs)
             first_command[key] = [round(d, 3) for d in delays]
             print(f"{key} first command after Popen: median {statistics.median(delays):.3f} s,"

@@ -1,13 +1,10 @@
-"""twsbr_common.qos: the Fast DDS profile of the twsbr processes loads, receives over UDP (not
-shared memory), and a profiles file the user chose is kept."""
+"""twsbr_common.qos: the Fast DDS profile of the twsbr processes loads, and a profiles file the
+user chose is kept."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
 
 from twsbr_common.qos import FASTDDS_PROFILES_ENV, FASTDDS_PROFILES_FILE, use_fastdds_profiles
 
@@ -45,39 +42,3 @@ def test_a_profiles_file_the_user_chose_is_kept() -> None:
     assert set(unset) == set(FASTDDS_PROFILES_ENV)
     assert all(v == str(FASTDDS_PROFILES_FILE) for v in unset.values())
 
-
-#: A process that creates a participant with a subscription and prints the Fast DDS
-#: shared-memory ports it listens on (each is a /dev/shm/fastrtps_port* mapping).
-LISTENING_PORTS = r"""
-import os, time, rclpy
-from rclpy.node import Node
-from std_msgs.msg import Empty
-from twsbr_common.qos import DATA_QOS, use_fastdds_profiles
-if os.environ.get('USE_PROFILE'):
-    use_fastdds_profiles(os.environ)
-rclpy.init()
-node = Node('shm_check')
-node.create_subscription(Empty, 'shm_check', lambda msg: None, DATA_QOS)
-time.sleep(0.2)
-with open('/proc/self/maps') as maps:
-    ports = {line.split()[-1] for line in maps if '/dev/shm/fastrtps_port' in line}
-node.destroy_node()
-rclpy.shutdown()
-print(len(ports))
-"""
-
-
-@pytest.mark.skipif(not Path('/proc/self/maps').exists(), reason='reads /proc/self/maps')
-def test_the_profile_receives_over_udp_not_shared_memory(ros_env: dict[str, str]) -> None:
-    # Fast DDS may sleep a third of a second in a send to a shared-memory port (its health
-    # check): twsbr's processes do not listen on one, so twsbr's processes never send to one.
-    env = {k: v for k, v in ros_env.items() if k not in FASTDDS_PROFILES_ENV}
-
-    def listening_ports(**extra: str) -> int:
-        out = subprocess.run([sys.executable, '-c', LISTENING_PORTS], env={**env, **extra},
-                             capture_output=True, text=True, timeout=60)
-        assert out.returncode == 0, out.stderr
-        return int(out.stdout.split()[-1])
-
-    assert listening_ports() >= 1  # Fast DDS's defaults: shared memory (the check can fail)
-    assert listening_ports(USE_PROFILE='1') == 0

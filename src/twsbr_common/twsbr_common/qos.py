@@ -64,9 +64,8 @@ LATCHED_QOS = QoSProfile(
 )
 
 
-#: Fast DDS XML profile of the twsbr processes: they receive data over UDP, not shared memory,
-#: announce themselves every 200 ms, and their reliable writers heartbeat every 100 ms (the
-#: file says why). Fast DDS 2.x reads it from ``FASTRTPS_DEFAULT_PROFILES_FILE`` (3.x:
+#: Fast DDS XML profile of the twsbr processes: reliable writers heartbeat every 100 ms (see
+#: the file). Fast DDS 2.x reads it from ``FASTRTPS_DEFAULT_PROFILES_FILE`` (3.x:
 #: ``FASTDDS_DEFAULT_PROFILES_FILE``) when the process creates its first participant.
 FASTDDS_PROFILES_FILE = Path(__file__).with_name('fastdds_profiles.xml')
 FASTDDS_PROFILES_ENV = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
