@@ -304,13 +304,11 @@ def realtime(env: dict[str, str], label: str, executor: str, rate_hz: float,
 
     from twsbr_common import topics
     from twsbr_common.executors import make_executor
-    from twsbr_common.qos import use_fastdds_profiles
     from twsbr_common.runtime import DATA_QOS, LATCHED_QOS, spin_until
 
     meas: dict[int, int] = {}
     effort: dict[int, int] = {}
     clock = time.perf_counter_ns
-    use_fastdds_profiles(os.environ)  # the probe's participant, as the nodes'
     context = Context()
     rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
     node = Node('twsbr_bench_probe', context=context)

@@ -11,7 +11,6 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from twsbr_common.qos import use_fastdds_profiles
 from twsbr_testing.domains import release_domain_id, reserve_domain_id
 
 #: Where the twsbr_testing helper package lives (pytest puts it on sys.path: pyproject.toml).
@@ -23,9 +22,6 @@ def pytest_configure(config: pytest.Config) -> None:
     """Make in-process rclpy use loopback discovery, a private domain and a writable log dir."""
     global _session_log_dir
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    # The test process's participants (probes, monitors) use the nodes' Fast DDS profile, as
-    # every twsbr process does (twsbr_common.qos); before any rclpy.init of the session.
-    use_fastdds_profiles(os.environ)
     if not os.environ.get('ROS_DOMAIN_ID'):
         os.environ['ROS_DOMAIN_ID'] = str(reserve_domain_id())
     if not os.environ.get('ROS_LOG_DIR'):

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -68,7 +67,7 @@ from twsbr_common import topics
 from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
 from twsbr_common.params import node_parameters, process_commands
-from twsbr_common.qos import RECORDING_QOS, use_fastdds_profiles
+from twsbr_common.qos import RECORDING_QOS
 from twsbr_common.runtime import (
     CONFIG_ERRORS,
     LATCHED_QOS,
@@ -397,7 +396,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    use_fastdds_profiles(os.environ)  # the monitor's participant; the nodes inherit it
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     monitor = Monitor(context, wait_for_bag=args.record)

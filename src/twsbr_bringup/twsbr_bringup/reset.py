@@ -30,7 +30,6 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from twsbr_common.qos import use_fastdds_profiles
 from twsbr_common.runtime import startup_error
 
 #: Nodes reset by default, in this order.
@@ -92,7 +91,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem is not None:
         print(f"twsbr-reset: error: {problem}", file=sys.stderr)
         return 2
-    use_fastdds_profiles(os.environ)  # the nodes' transports (twsbr_common.qos)
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     try:

@@ -47,7 +47,6 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from twsbr_common.qos import use_fastdds_profiles
 from twsbr_common.runtime import startup_error
 
 from . import contract, fields, msgtypes
@@ -234,7 +233,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     node: Echo | None = None
     status = EXIT_OK
     try:
-        use_fastdds_profiles(os.environ)  # the nodes' transports (twsbr_common.qos)
         rclpy.init(args=[PROG, *argv], context=context,
                    signal_handler_options=SignalHandlerOptions.NO)
         node = Echo(context, args.topic, type_name, selection, args.once, args.csv_header,

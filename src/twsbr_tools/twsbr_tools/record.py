@@ -78,7 +78,7 @@ from std_msgs.msg import Empty
 
 from twsbr_common import topics
 from twsbr_common.cdr import cdr_stamp_ns
-from twsbr_common.qos import LATCHED_QOS, use_fastdds_profiles
+from twsbr_common.qos import LATCHED_QOS
 from twsbr_common.runtime import dump_stacks_on_sigusr1, startup_error
 
 from . import bagwriter, contract, msgtypes
@@ -578,7 +578,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         # Everything that can fail at start-up happens before the bag exists on disk.
         try:
-            use_fastdds_profiles(os.environ)  # the nodes' transports (twsbr_common.qos)
             rclpy.init(args=[PROG, *argv], context=context,
                        signal_handler_options=SignalHandlerOptions.NO)
             node = Recorder(
