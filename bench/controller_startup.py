@@ -149,11 +149,6 @@ README_END = "<!-- startup-bench:end -->"
 TARGET_S = 1.0
 #: The committed figures (``--json bench/results/controller_startup.json``).
 RESULTS = Path(__file__).resolve().with_name("results") / "controller_startup.json"
-#: The in-graph runs, in the block's order: (key, design cache, participant announcements).
-IN_GRAPH = (
-    ("cold", "cold", "profile"),
-    ("warm", "warm", "profile"),
-)
 LABELS = {
     "cold": "first start (no design cache), nodes' Fast DDS profile",
     "warm": "restart (design cache), nodes' Fast DDS profile",
@@ -171,7 +166,7 @@ def measure(runs: int) -> dict[str, object]:
 
     base = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     base.setdefault("ROS_DOMAIN_ID", "120")
-    for name in FASTDDS_PROFILES_ENV:  # the nodes' profile unless a run says otherwise
+    for name in FASTDDS_PROFILES_ENV:  # the nodes' profile, as run_nodes sets it
         base.pop(name, None)
     fig: dict[str, object] = {"runs": runs, "machine": _machine(),
                               "load_before": round(os.getloadavg()[0], 2)}
@@ -193,8 +188,7 @@ def measure(runs: int) -> dict[str, object]:
                                           "max": round(max(values), 3)}
                 print(f"{label} {key:>13}: median {statistics.median(values):.3f} s, "
                       f"max {max(values):.3f} s")
-        for key, cache, _profile in IN_GRAPH:
-            env = dict(envs[cache])
+        for key, env in envs.items():
             delays = in_graph_process(env, runs)
             first_command[key] = [round(d, 3) for d in delays]
             print(f"{key} first command after Popen: median {statistics.median(delays):.3f} s,"

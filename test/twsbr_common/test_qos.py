@@ -1,4 +1,4 @@
-"""twsbr_common.qos: the Fast DDS profile of the twsbr processes loads, and a profiles file the
+"""twsbr_common.qos: the Fast DDS profile of the node processes loads, and a profiles file the
 user chose is kept."""
 
 from __future__ import annotations
@@ -41,4 +41,3 @@ def test_a_profiles_file_the_user_chose_is_kept() -> None:
     use_fastdds_profiles(unset)
     assert set(unset) == set(FASTDDS_PROFILES_ENV)
     assert all(v == str(FASTDDS_PROFILES_FILE) for v in unset.values())
-
