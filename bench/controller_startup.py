@@ -5,10 +5,12 @@ Run from the repository root::
     flock /tmp/twsbr-rt.lock .venv/bin/python bench/controller_startup.py [--runs 10] [--json FILE]
 
 1. **Phases**, each in a fresh interpreter (``--runs`` times): ``import`` of
-   ``twsbr_controller.controller_node`` (rclpy, numpy, the core with numba), ``construct``
-   (``rclpy.init`` and the node: the law's design, with scipy.signal's pole placement) and
-   ``first_sample`` (the first ``controller.compute``: the compiled kernels loaded from
-   numba's cache).
+   ``twsbr_controller.node`` (rclpy, numpy, the core; numba not, as in a
+   controller process: :mod:`twsbr_core.compilation`), ``construct`` (``rclpy.init`` and the
+   node on wall time: the law's design, with scipy.signal's pole placement unless cached) and
+   ``first_sample`` (the first ``controller.compute``, plain Python). The row ``compiled`` is
+   the same start with the kernels compiled (what a controller process did before, and does
+   in lockstep): numba's import and its first dispatch, which loads numba's registries.
 2. **In the graph**: this process plays observer and reference (``estimated_state``,
    ``estimated_slope`` and ``reference`` at 200 Hz, the robot upright) and starts
    ``controller_node`` (``twsbr-launch``'s real-time command line) ``--runs`` times; the time
@@ -42,9 +44,12 @@ import time
 from pathlib import Path
 
 PHASES = r"""
-import json, time
+import json, sys, time
 t0 = time.monotonic()
-import twsbr_controller.controller_node as c
+if sys.argv[1] == "deferred":  # what a controller process does (twsbr_core.compilation)
+    from twsbr_core import compilation
+    compilation.defer()
+import twsbr_controller.node as c
 t1 = time.monotonic()
 import rclpy
 from rclpy.context import Context
@@ -61,8 +66,9 @@ ctx.try_shutdown()
 """
 
 
-def phases(env: dict[str, str]) -> dict[str, float]:
-    out = subprocess.run([sys.executable, "-c", PHASES], env=env, capture_output=True,
+def phases(env: dict[str, str], kernels: str = "deferred") -> dict[str, float]:
+    """Seconds of each phase of one start; ``kernels``: ``deferred`` or ``compiled``."""
+    out = subprocess.run([sys.executable, "-c", PHASES, kernels], env=env, capture_output=True,
                          text=True, timeout=120, check=True)  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -153,6 +159,12 @@ LABELS = {
     "cold": "first start (no design cache), nodes' Fast DDS profile",
     "warm": "restart (design cache), nodes' Fast DDS profile",
 }
+#: The rows of the phase table.
+PHASE_LABELS = {
+    "cold": "first start (no design cache)",
+    "warm": "restart (design cache)",
+    "compiled": "restart, kernels compiled (as in lockstep)",
+}
 
 
 def _machine() -> str:
@@ -178,9 +190,11 @@ def measure(runs: int) -> dict[str, object]:
             "cold": dict(base, TWSBR_CACHE_DIR=os.path.join(os.devnull, "twsbr")),  # unusable
             "warm": dict(base, TWSBR_CACHE_DIR=warm_dir),
         }
-        phases(envs["warm"])  # writes the cache
-        for label, env in envs.items():
-            rows = [phases(env) for _ in range(runs)]
+        phases(envs["warm"], "compiled")  # writes the design cache and numba's
+        series = [("cold", envs["cold"], "deferred"), ("warm", envs["warm"], "deferred"),
+                  ("compiled", envs["warm"], "compiled")]
+        for label, env, kernels in series:
+            rows = [phases(env, kernels) for _ in range(runs)]
             phase_rows[label] = {}
             for key in ("import", "construct", "first_sample"):
                 values = [r[key] for r in rows]
@@ -223,7 +237,7 @@ def markdown(fig: dict) -> str:
     for label, rows in fig["phases"].items():
         cells = " | ".join(f"{rows[k]['median']:.3f} ({rows[k]['max']:.3f})"
                            for k in ("import", "construct", "first_sample"))
-        lines.append(f"| {label} | {cells} |")
+        lines.append(f"| {PHASE_LABELS[label]} | {cells} |")
     lines += [
         "",
         "In the graph: seconds from `Popen` of `controller_node` to its first "

@@ -22,7 +22,7 @@ def test_block_counts_the_restarts_within_the_target() -> None:
            'phases': {'warm': dict.fromkeys(('import', 'construct', 'first_sample'), phase)},
            'first_command_s': {'warm': [0.9, 1.0, 1.2]}}
     block = bench.markdown(fig)
-    assert '| warm | 0.500 (0.600) | 0.500 (0.600) | 0.500 (0.600) |' in block
+    assert '| restart (design cache) | 0.500 (0.600) | 0.500 (0.600) | 0.500 (0.600) |' in block
     assert '| restart (design cache), nodes\' Fast DDS profile | 3 | 1.00 | 1.20 | 2 of 3 |' \
         in block
 

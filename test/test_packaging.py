@@ -179,7 +179,7 @@ def test_algorithms_depend_on_numpy_scipy_yaml_only() -> None:
 
 NODE_MODULES = (
     'twsbr_sim.sim_node', 'twsbr_observer.observer_node', 'twsbr_reference.reference_node',
-    'twsbr_controller.controller_node', 'twsbr_ros2_control.adapter_node',
+    'twsbr_controller.controller_node', 'twsbr_controller.node', 'twsbr_ros2_control.adapter_node',
 )
 
 

@@ -61,7 +61,7 @@ NODE_ENTRIES = (
               'twsbr_observer', 'observer.yaml', 'observer'),
     NodeEntry('twsbr_reference', 'reference_node', 'twsbr_reference.reference_node',
               'twsbr_reference', 'reference.yaml', 'reference'),
-    NodeEntry('twsbr_controller', 'controller_node', 'twsbr_controller.controller_node',
+    NodeEntry('twsbr_controller', 'controller_node', 'twsbr_controller.node',
               'twsbr_controller', 'controller.yaml', 'controller'),
     NodeEntry('twsbr_ros2_control', 'adapter_node', 'twsbr_ros2_control.adapter_node',
               'twsbr_ros2_control_adapter', 'adapter.yaml', 'adapter'),

@@ -5,8 +5,16 @@
      acknowledges samples, and asks for the ones it missed, only in reply to a heartbeat, so:
      a sample lost on the way to a busy recorder is resent within 100 ms (while it is still in
      the writer's keep-last history), and a node's wait at exit until its subscribers
-     acknowledged everything takes milliseconds, not seconds. Everything else stays at the
-     defaults; the ROS QoS of each topic still applies on top. -->
+     acknowledged everything takes milliseconds, not seconds.
+
+     A participant announces itself every 200 ms instead of every 3 s. Two participants
+     normally match from their first announcements; when one of them still misses the other's
+     (1 to 3 of 10 controller restarts here, cause not found) it waits for the next periodic
+     announcement: up to 3 s of a restarted controller without commands, against 0.2 s now
+     (bench/controller_startup.py, issue 15). The cost is one small DATA(p) per peer every
+     200 ms; the lease (20 s) is unchanged.
+
+     Everything else stays at the defaults; the ROS QoS of each topic still applies on top. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <data_writer profile_name="twsbr_writer" is_default_profile="true">
@@ -17,5 +25,17 @@
         </heartbeatPeriod>
       </times>
     </data_writer>
+    <participant profile_name="twsbr_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>200000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
   </profiles>
 </dds>

@@ -240,16 +240,19 @@ def dump_stacks_on_sigusr1() -> None:
                               all_threads=True)
 
 
-def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] | None) -> int:
+def run_node(factory: Callable[[], Node], logger_name: str, argv: Sequence[str] | None,
+             *, open_participant_first: bool = False) -> int:
     """Init rclpy, build the node, spin it with :func:`make_executor`, return an exit status.
 
     One node of :func:`run_nodes` (see there).
     """
-    return run_nodes([factory], logger_name, argv)
+    return run_nodes([factory], logger_name, argv,
+                     open_participant_first=open_participant_first)
 
 
 def run_nodes(
-    factories: Sequence[Callable[[], Node]], logger_name: str, argv: Sequence[str] | None
+    factories: Sequence[Callable[[], Node]], logger_name: str, argv: Sequence[str] | None,
+    *, open_participant_first: bool = False,
 ) -> int:
     """Init rclpy, build the nodes in order, spin them all in ONE :func:`make_executor`
     executor (a process of composed nodes: ``twsbr-container``), return an exit status.
@@ -260,6 +263,12 @@ def run_nodes(
     :data:`EXIT_CONFIG_ERROR` without spinning (the nodes built so far are destroyed).
     SIGINT / SIGTERM stop the spinning between callbacks (never inside one, so no publish
     hits a shut-down context) and give 0.
+
+    ``open_participant_first``: a hidden stand-in node (``_<logger_name>_starting``, no
+    parameters, services or rosout) opens the process's DDS participant, which rmw creates
+    with a context's first node, before the factories run; a factory that imports its module
+    then has discovery done meanwhile (the controller's restart: twsbr_controller.controller_node).
+    The stand-in goes once the nodes are built; the participant stays with them.
     """
     use_fastdds_profiles(os.environ)  # before the first participant reads it
     dump_stacks_on_sigusr1()
@@ -279,6 +288,8 @@ def run_nodes(
         for s in (signal.SIGINT, signal.SIGTERM)
     }
     nodes: list[Node] = []
+    opener = Node(f'_{logger_name}_starting', use_global_arguments=False, enable_rosout=False,
+                  start_parameter_services=False) if open_participant_first else None
     try:
         try:
             for factory in factories:
@@ -286,6 +297,9 @@ def run_nodes(
         except CONFIG_ERRORS as exc:
             rclpy.logging.get_logger(logger_name).error(f'invalid configuration: {one_line(exc)}')
             return EXIT_CONFIG_ERROR
+        finally:
+            if opener is not None:
+                opener.destroy_node()
         # A steady no-op timer keeps the executor waking up even when no message arrives (the
         # end of a lockstep run): the EventsExecutor's bounded spin can otherwise block in C++
         # past its timeout, and the SIGINT/SIGTERM flag is only seen between spins.

@@ -7,8 +7,10 @@ and everything else calls it: the classes the ROS nodes use (:class:`~twsbr_core
 the graph, a single offline run and a Monte Carlo batch compute the same numbers.
 
 With numba installed the functions are compiled (nopython, IEEE semantics: no fastmath, so
-results do not depend on inlining) and cached on disk; without it, or with
-``NUMBA_DISABLE_JIT=1``, the very same code runs as plain Python (slower, identical logic).
+results do not depend on inlining) and cached on disk; without it, with
+``NUMBA_DISABLE_JIT=1``, or in a process that deferred compilation (a restarted controller:
+:mod:`twsbr_core.compilation`) until :func:`compile_kernels`, the very same code runs as
+plain Python (slower, identical logic).
 
 Named inputs
 ------------
@@ -29,32 +31,95 @@ fixed offset and plain Python (``NUMBA_DISABLE_JIT``) runs as is.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
+import threading
 from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
 
-try:  # numba is optional: the kernels are valid Python either way.
-    from numba import njit, prange
-    from numba.core import types as _numba_types
-    from numba.extending import overload as _overload
+from . import compilation
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    HAVE_NUMBA = False
-    prange = range
-
-    def njit(*args: Any, **kwargs: Any) -> Any:
-        """Identity decorator standing in for numba.njit."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda function: function
+#: numba is optional: the kernels are valid Python either way (without it they run as such).
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+#: numba's parallel range once compiled (:func:`compile_kernels`), ``range`` before.
+prange = range
+#: Whether :func:`compile_kernels` has run (with numba installed: the kernels are compiled).
+_compiled = False
+#: Every kernel defined before :func:`compile_kernels` (the plain function it still is) and
+#: whether it runs in parallel.
+_plain: list[tuple[Callable, bool]] = []
+_compile_lock = threading.Lock()
 
 
-def jit(function: Callable) -> Callable:
-    """Compile ``function`` (nopython, cached); the project's one numba configuration."""
-    return njit(cache=True)(function)
+def jit(function: Callable | None = None, *, parallel: bool = False) -> Any:
+    """Compile ``function`` (nopython, cached; ``parallel``: numba's ``prange`` runs in
+    threads): the project's one numba configuration. ``@jit`` or ``@jit(parallel=True)``.
+
+    Before :func:`compile_kernels` (while a module is being imported, or all along in a
+    process that deferred compilation: :mod:`twsbr_core.compilation`) ``function`` is
+    returned as is and compiled later.
+    """
+    if function is None:
+        return lambda f: jit(f, parallel=parallel)
+    if _compiled:
+        return _numba_jit(function, parallel)
+    _plain.append((function, parallel))
+    return function
+
+
+def _numba_jit(function: Callable, parallel: bool) -> Callable:
+    if not HAVE_NUMBA:
+        return function
+    from numba import njit
+
+    return njit(cache=True, parallel=parallel)(function)
+
+
+def compiled() -> bool:
+    """Whether the kernels run compiled (numba installed and :func:`compile_kernels` run)."""
+    return _compiled and HAVE_NUMBA
+
+
+def compile_kernels() -> bool:
+    """Compile every kernel (numba loads each from its disk cache at its first call).
+
+    At the import of this module unless the process deferred it; idempotent and thread-safe.
+    Every module global of a ``twsbr`` module that holds a plain kernel (``kernels.name``,
+    ``loop.fallen``, a name imported from here) then holds the compiled one, which is what
+    numba resolves when it compiles a caller. Returns :func:`compiled`.
+    """
+    global _compiled, prange, HAVE_NUMBA
+    with _compile_lock:
+        if _compiled:
+            return compiled()
+        if HAVE_NUMBA:
+            try:
+                import numba
+                from numba.core import types
+                from numba.extending import overload
+            except ImportError:  # pragma: no cover - a broken numba install
+                HAVE_NUMBA = False
+        if HAVE_NUMBA:
+
+            @overload(fields)
+            def _fields(record):  # noqa: ANN001, ANN202 - numba matches the signatures
+                if isinstance(record, types.Array):
+                    return lambda record: record[0]
+                return lambda record: record
+
+            prange = numba.prange
+            built = {id(f): (f, _numba_jit(f, parallel)) for f, parallel in _plain}
+            for module in [m for name, m in sys.modules.items() if name.startswith("twsbr")]:
+                for name, value in list(vars(module).items()):
+                    entry = built.get(id(value))
+                    if entry is not None and entry[0] is value:
+                        setattr(module, name, entry[1])
+        _plain.clear()
+        _compiled = True
+        return compiled()
 
 
 # --------------------------------------------------------------------------------------------
@@ -104,15 +169,6 @@ def fields(record: Any) -> Any:
     ``x = fields(x)``, so both work.
     """
     return record[0] if isinstance(record, np.ndarray) else record
-
-
-if HAVE_NUMBA:
-
-    @_overload(fields)
-    def _fields(record):  # noqa: ANN001, ANN202 - numba matches the implementations' signatures
-        if isinstance(record, _numba_types.Array):
-            return lambda record: record[0]
-        return lambda record: record
 
 
 # --------------------------------------------------------------------------------------------
@@ -1401,3 +1457,8 @@ def first_fall(pitches: np.ndarray) -> int:
         if fallen(pitches[i]):
             return i
     return -1
+
+
+# Last, once every kernel above is defined: compiled now unless the process deferred it.
+if not compilation.deferred():
+    compile_kernels()

@@ -32,7 +32,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from . import kernels
 from .commands import COMMAND_QUEUE, command_queue
@@ -91,6 +90,10 @@ def solve_s_bar(n_outputs: int = 3) -> np.ndarray:
     (8) is S + A^T S + S A = C^T C, i.e. (A + I/2)^T S + S (A + I/2) = C^T C, solved here
     numerically (for this A, C the answer is [[1, -1], [-1, 2]] kron I3).
     """
+    # Imported here, not with the module: scipy.linalg is 60-100 ms of a controller's start
+    # (which imports this module through the scenario and never solves (8)).
+    from scipy.linalg import solve_continuous_lyapunov
+
     a, _, c = observer_matrices(n_outputs)
     shifted = a + 0.5 * np.eye(a.shape[0])
     # scipy solves M X + X M^H = Q; with M = shifted^T this is (8).

@@ -50,7 +50,7 @@ CHUNK_MEMORY_BYTES = 256 * 2**20
 N_COLUMNS = len(COLUMNS)
 
 
-@kn.njit(cache=True, parallel=True)
+@kn.jit(parallel=True)
 def _run_segment(
     k_stop: int, robots: Any, tables: RobotTables, noise: np.ndarray, rows: np.ndarray
 ) -> None:
