@@ -254,13 +254,6 @@ def markdown(fig: dict) -> str:
     return "\n".join(lines)
 
 
-def write_readme(readme: Path, block: str) -> None:
-    """Replace the :func:`markdown` block of ``readme`` with ``block``."""
-    text = readme.read_text(encoding="utf-8")
-    i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
-    readme.write_text(text[:i] + block + text[j:], encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--runs", type=int, default=10, help="runs of each (%(default)s)")
@@ -273,7 +266,10 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(in_graph(dict(os.environ), args.in_graph_child)))
         return 0
     if args.readme is not None:
-        write_readme(args.readme, markdown(json.loads(RESULTS.read_text())))
+        from twsbr_offline.readme import write_section
+
+        block = markdown(json.loads(RESULTS.read_text()))
+        write_section(args.readme, block, README_BEGIN, README_END)
         return 0
     fig = measure(args.runs)
     if args.json is not None:

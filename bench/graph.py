@@ -57,6 +57,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from twsbr_offline.readme import write_section
+
 # The domain locks the tests take too (test/support is on the tests' path, not installed).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'support'))
 from twsbr_testing.domains import lock_free_domain_id  # noqa: E402
@@ -574,13 +576,6 @@ def results_markdown(results: Path = RESULTS) -> str:
     return markdown(fig, load('hot_path.json'), load('profile.json'))
 
 
-def write_readme(readme: Path, block: str) -> None:
-    """Replace the :func:`markdown` block of ``readme`` with ``block``."""
-    text = readme.read_text(encoding='utf-8')
-    i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
-    readme.write_text(text[:i] + block + text[j:], encoding='utf-8')
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or '').splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='lockstep only')
@@ -594,7 +589,7 @@ def main(argv: list[str] | None = None) -> int:
                              'no run')
     args = parser.parse_args(argv)
     if args.readme is not None:
-        write_readme(args.readme, results_markdown())
+        write_section(args.readme, results_markdown(), README_BEGIN, README_END)
         return 0
     from twsbr_common.executors import default_ros_env
 

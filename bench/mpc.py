@@ -43,6 +43,7 @@ from twsbr_core.loop import (
 from twsbr_core.plant import PlantSimulator
 from twsbr_core.scenario import Scenario, load_scenario
 from twsbr_mpc.controller import MpcController
+from twsbr_offline.readme import write_section
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "mpc.json"
@@ -200,12 +201,6 @@ def render(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_readme(path: Path, block: str) -> None:
-    text = path.read_text(encoding="utf-8")
-    start, end = text.index(BEGIN), text.index(END) + len(END)
-    path.write_text(text[:start] + block + text[end:], encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--readme", type=Path, help="rewrite this README's bench-mpc block")
@@ -215,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     block = render(results)
     print(block)
     if args.readme:
-        write_readme(args.readme, block)
+        write_section(args.readme, block, BEGIN, END)
     return 0
 
 

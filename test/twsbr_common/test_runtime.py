@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import pytest
 from rclpy.context import Context
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
-from twsbr_common.runtime import CLOCK_TOPIC
+from twsbr_common.runtime import CLOCK_TOPIC, run_node
 from twsbr_controller.controller_node import ControllerNode
 from twsbr_controller.controller_node import main as controller_main
 from twsbr_observer.observer_node import ObserverNode
@@ -25,6 +27,35 @@ def test_main_returns_nonzero_on_bad_parameters(ros_env: dict[str, str],
     monkeypatch.setenv('ROS_DOMAIN_ID', ros_env['ROS_DOMAIN_ID'])
     assert observer_main(['observer', '--ros-args', '-p', 'observer.theta:=-2.0']) != 0
     assert controller_main(['controller', '--ros-args', '-p', 'control.law:=bogus']) != 0
+
+
+def test_a_participant_opened_first_is_there_while_the_factory_runs_and_the_stand_in_goes(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """run_node(open_participant_first=True): a hidden stand-in node exists while the factory
+    builds (the controller process imports its node module then) and is destroyed before the
+    nodes spin; without the flag there is none."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', ros_env['ROS_DOMAIN_ID'])
+    destroyed: list[str] = []
+    destroy = Node.destroy_node
+    monkeypatch.setattr(Node, 'destroy_node',
+                        lambda self: (destroyed.append(self.get_name()), destroy(self))[1])
+    seen: dict[bool, list[str]] = {}
+
+    def factory(first: bool) -> Node:
+        node = Node('built')
+        seen[first] = node.get_node_names()
+        done = Future()
+        done.set_result(0)
+        node.done = done  # run_nodes returns at once, with status 0
+        return node
+
+    for first in (True, False):
+        assert run_node(lambda first=first: factory(first), 'twsbr_check', ['check'],
+                        open_participant_first=first) == 0
+    assert '_twsbr_check_starting' in seen[True] and 'built' in seen[True], seen
+    assert '_twsbr_check_starting' not in seen[False], seen
+    assert destroyed == ['_twsbr_check_starting', 'built', 'built'], destroyed
 
 
 def _clock_subscriptions(node) -> int:  # noqa: ANN001

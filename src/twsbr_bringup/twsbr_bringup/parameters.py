@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ from twsbr_core.tunables import (
     Tunable,
     format_value,
 )
+from twsbr_offline.readme import write_section
 
 BEGIN = '<!-- parameters:begin -->'
 END = '<!-- parameters:end -->'
@@ -139,14 +139,6 @@ def render_readme(entries: Sequence[NodeEntry] = NODE_ENTRIES) -> str:
     ])  # fmt: skip
 
 
-def replace_block(text: str, block: str) -> str:
-    """``text`` with the parameters block replaced by ``block``."""
-    pattern = re.compile(re.escape(BEGIN) + '.*?' + re.escape(END), re.DOTALL)
-    if not pattern.search(text):
-        raise ValueError(f'README has no {BEGIN} ... {END} markers')
-    return pattern.sub(lambda _m: block, text)
-
-
 # ------------------------------------------------------------------------------------------
 # Params files.
 def _comment(row: Tunable, has_scenario: bool) -> str:
@@ -227,7 +219,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     block = render_readme()
     if args.readme:
-        args.readme.write_text(replace_block(args.readme.read_text(), block))
+        write_section(args.readme, block, BEGIN, END)
     if args.configs:
         for entry in NODE_ENTRIES:
             config_path(args.configs, entry).write_text(render_config(entry))

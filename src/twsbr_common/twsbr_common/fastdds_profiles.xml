@@ -7,12 +7,13 @@
      the writer's keep-last history), and a node's wait at exit until its subscribers
      acknowledged everything takes milliseconds, not seconds.
 
-     A participant announces itself every 200 ms instead of every 3 s. Two participants
+     A participant announces itself every 500 ms instead of every 3 s. Two participants
      normally match from their first announcements; when one of them still misses the other's
-     (1 to 3 of 10 controller restarts here, cause not found) it waits for the next periodic
-     announcement: up to 3 s of a restarted controller without commands, against 0.2 s now
-     (bench/controller_startup.py, issue 15). The cost is one small DATA(p) per peer every
-     200 ms; the lease (20 s) is unchanged.
+     (a restarted controller: 8 of 20 restarts here, cause not found) it waits for the other's
+     next periodic announcement: up to 3 s of a restarted controller without commands, against
+     0.5 s now (bench/controller_startup.py, issue 15; every 1 s still left 5 of 20 restarts
+     over 1 s). The cost is one small DATA(p) per peer every 500 ms; the lease (20 s) is
+     unchanged.
 
      Everything else stays at the defaults; the ROS QoS of each topic still applies on top. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -31,7 +32,7 @@
           <discovery_config>
             <leaseAnnouncement>
               <sec>0</sec>
-              <nanosec>200000000</nanosec>
+              <nanosec>500000000</nanosec>
             </leaseAnnouncement>
           </discovery_config>
         </builtin>

@@ -112,7 +112,9 @@ def compile_kernels() -> bool:
 
             prange = numba.prange
             built = {id(f): (f, _numba_jit(f, parallel)) for f, parallel in _plain}
-            for module in [m for name, m in sys.modules.items() if name.startswith("twsbr")]:
+            held = [m for name, m in list(sys.modules.items())
+                    if name.startswith("twsbr") and m is not None]
+            for module in held:
                 for name, value in list(vars(module).items()):
                     entry = built.get(id(value))
                     if entry is not None and entry[0] is value:

@@ -44,7 +44,7 @@ from .metrics import (
     run_verdict,
     slope_settle_times,
 )
-from .paper_check import replace_section
+from .readme import replace_section
 from .simulation import SimulationResult, simulate
 
 BEGIN, END = "<!-- deviations:begin -->", "<!-- deviations:end -->"

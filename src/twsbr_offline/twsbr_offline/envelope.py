@@ -53,7 +53,7 @@ from twsbr_core.scenario import Scenario
 
 from . import physical_limit
 from .batch import simulate_batch
-from .paper_check import replace_section
+from .readme import replace_section
 from .simulation import SimulationResult, run_scenarios
 
 BEGIN, END = "<!-- envelope:begin -->", "<!-- envelope:end -->"

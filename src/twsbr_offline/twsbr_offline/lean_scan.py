@@ -31,6 +31,7 @@ from twsbr_core.scenario import Scenario, load_scenario
 
 from .batch import simulate_batch
 from .physical_limit import PhysicalLimit, physical_limits
+from .readme import write_section
 from .simulation import run_scenarios
 
 #: Grid of the scan [rad].
@@ -146,14 +147,6 @@ def render(scans: dict[str, Any], limits: Sequence[PhysicalLimit] | None = None)
     return "\n".join(lines)
 
 
-def write_readme(path: Path, block: str) -> None:
-    text = path.read_text(encoding="utf-8")
-    if BEGIN not in text or END not in text:
-        raise ValueError(f"{path} has no {BEGIN} ... {END}")
-    start, end = text.index(BEGIN), text.index(END) + len(END)
-    path.write_text(text[:start] + block + text[end:], encoding="utf-8")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m twsbr_offline.lean_scan", description=__doc__.splitlines()[0]
@@ -171,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         block = render(scans)
         print(block)
         if args.readme:
-            write_readme(args.readme, block)
+            write_section(args.readme, block, BEGIN, END)
     except (OSError, ValueError) as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -39,7 +39,7 @@ from .montecarlo import (
     summarize,
     write_runs_csv,
 )
-from .paper_check import replace_section
+from .readme import replace_section
 
 BEGIN, END = "<!-- montecarlo:begin -->", "<!-- montecarlo:end -->"
 SCENARIO = "paper_scenario_1"

@@ -9,7 +9,6 @@ and compares, so the README cannot drift from the code.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,6 +21,7 @@ from twsbr_core.scenario import load_scenario
 
 from .analysis import closed_loop_eigenvalues, energy_drift, equilibrium_table
 from .metrics import result_metrics
+from .readme import replace_section
 from .simulation import SimulationResult, simulate
 
 BEGIN, END = "<!-- paper-check:begin -->", "<!-- paper-check:end -->"
@@ -216,14 +216,6 @@ def render(figures_dir: Path | None = None, figures_link: str = "docs/figures") 
     return "\n".join(lines)
 
 
-def replace_section(text: str, section: str, begin: str = BEGIN, end: str = END) -> str:
-    """``text`` with everything from marker ``begin`` to marker ``end`` replaced by ``section``."""
-    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.DOTALL)
-    if not pattern.search(text):
-        raise ValueError(f"README has no {begin} ... {end} markers")
-    return pattern.sub(lambda _m: section, text)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="twsbr-paper-check", description=__doc__)
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
@@ -231,10 +223,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     section = render(args.figures, figures_link=str(args.figures))
     if args.readme:
-        args.readme.write_text(replace_section(args.readme.read_text(), section))
+        args.readme.write_text(replace_section(args.readme.read_text(), section, BEGIN, END))
     else:
         sys.stdout.write(section + "\n")
     return 0
 
 
-__all__ = ["main", "render", "replace_section"]
+__all__ = ["main", "render"]
