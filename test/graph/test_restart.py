@@ -36,9 +36,17 @@ pytestmark = pytest.mark.ros
 ESTIMATE_TIMEOUT_S = 0.5  # the controller's default
 
 
+#: Fast DDS 2.14's wait in the health check of a shared-memory port that received nothing
+#: for a while (``port_wait_timeout_ms``, SharedMemGlobal.hpp): the controller's first send
+#: after the silence that follows the kill (its zero command, to this test's port) can sleep
+#: that long, holding its participant's send mutex (a clean-clone CI run: the first zero
+#: 0.865 s after the last torque, the controller's log saying it latched 0.544 s after its
+#: last sample).
+SHM_PORT_WAIT_S = 0.333
 #: Wall-clock slack on top of the timeout, from the controller's last sample: one watchdog
-#: period (50 ms), delivery, and scheduling on a shared, loaded 2-core machine.
-SLACK_S = 0.3
+#: period (50 ms), delivery, and scheduling on a shared, loaded 2-core machine, plus one
+#: :data:`SHM_PORT_WAIT_S`.
+SLACK_S = 0.3 + SHM_PORT_WAIT_S
 
 
 #: From the kill: the samples already queued in the graph (it lags by up to about 0.5 s when

@@ -1,6 +1,6 @@
 """The controller process (``ros2 run twsbr_controller controller_node``): the node of
 :mod:`twsbr_controller.node` (topics, safety, recovery: see there) in a process built to start
-fast, for a controller restarted on a running robot must command again within 1 s (issue 15;
+fast, since a controller restarted on a running robot must command again within 1 s (issue 15;
 ``bench/controller_startup.py``):
 
 * its DDS participant opens first, before the node's module is imported (numpy, the law),
