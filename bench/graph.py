@@ -8,9 +8,12 @@ Run from the repository root (about 3.5 minutes; ``--quick``: lockstep only, abo
    ``wait_for_monitor:=false``), paper_scenario_1 at 200 Hz for ``LOCKSTEP_S`` of simulated
    time, ``LOCKSTEP_REPEATS`` times; steps/s is parsed from the simulator's final log line
    (samples / wall time from the first published sample to the last command), and the CPU
-   time of each process over that window is read from ``/proc``. Then once through
-   ``twsbr-launch`` (the launcher's monitor records every topic), for comparison. Target:
-   median >= ``TARGET_STEPS_S`` steps/s without the monitor.
+   time of each process over that window is read from ``/proc``. Each round also runs
+   ``twsbr-launch`` (the launcher's monitor records every topic), for comparison (the median
+   run). Target:
+   median >= ``TARGET_STEPS_S`` steps/s without the monitor. The composed graph runs also
+   with ``TWSBR_INTRAPROCESS=off`` (every message through the middleware, as before
+   :mod:`twsbr_common.intraprocess`), interleaved with the others.
 2. Real-time latency: the graph in ``mode:=realtime`` (wall-clock timer in the simulator,
    zero-order hold) at 1 kHz for ``REALTIME_S``, observed by an in-process rclpy node of this
    script (the probe) that records ``time.perf_counter_ns()`` on receipt of every
@@ -237,8 +240,11 @@ class Lockstep:
     cpu_us_per_step: dict[str, float]
 
 
-def lockstep(env: dict[str, str], composed: bool = False) -> Lockstep:
-    """Four processes (or the four composed in one), no recorder."""
+def lockstep(env: dict[str, str], composed: bool = False, intraprocess: bool = True
+             ) -> Lockstep:
+    """Four processes (or the four composed in one), no recorder; ``intraprocess=False``:
+    ``TWSBR_INTRAPROCESS=off``, every message of a composed graph through the middleware."""
+    env = dict(env, TWSBR_INTRAPROCESS='on' if intraprocess else 'off')
     common = _param('scenario', SCENARIO) + _param('use_sim_time', True)
     sim = (_param('mode', 'lockstep') + _param('wait_for_monitor', False)
            + _param('duration', LOCKSTEP_S) + _param('rate', LOCKSTEP_RATE_HZ))
@@ -433,8 +439,9 @@ def _latency_row(r: Latency) -> dict[str, object]:
 
 def figures(composed: list[Lockstep], processes: list[Lockstep],
             launcher: dict[str, tuple[int, float, float, float | None]],
-            latencies: list[Latency]) -> dict[str, object]:
-    """The named figures of one bench run (``--json``; issue 13)."""
+            latencies: list[Latency], middleware: list[Lockstep]) -> dict[str, object]:
+    """The named figures of one bench run (``--json``; issue 13); ``middleware``: the
+    composed runs with ``TWSBR_INTRAPROCESS=off``."""
     med_c = statistics.median(r.steps_s for r in composed)
     med_p = statistics.median(r.steps_s for r in processes)
     best_c = max(composed, key=lambda r: r.steps_s)
@@ -444,6 +451,9 @@ def figures(composed: list[Lockstep], processes: list[Lockstep],
         'lockstep_processes_steps_per_s': round(med_p, 1),
         'lockstep_composed_runs': [round(r.steps_s, 1) for r in composed],
         'lockstep_processes_runs': [round(r.steps_s, 1) for r in processes],
+        'lockstep_composed_middleware_steps_per_s': round(
+            statistics.median(r.steps_s for r in middleware), 1),
+        'lockstep_composed_middleware_runs': [round(r.steps_s, 1) for r in middleware],
         'lockstep_launcher_processes_steps_per_s': round(launcher['processes'][2], 1),
         'lockstep_launcher_composed_steps_per_s': round(launcher['composed'][2], 1),
         'lockstep_monitor_ratio': round(med_p / launcher['processes'][2], 3),
@@ -491,7 +501,9 @@ def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
         f'{comp:.0f} | {proc:.0f} |',
         f'| target | >= {TARGET_COMPOSED_STEPS_S:.0f}: {_met(comp >= TARGET_COMPOSED_STEPS_S)} | '
         f'>= {TARGET_STEPS_S:.0f}: {_met(proc >= TARGET_STEPS_S)} |',
-        f'| `twsbr-launch` (monitor), steps/s | {launch_c:.0f} | {launch_p:.0f} |',
+        f'| every message through the middleware (`TWSBR_INTRAPROCESS=off`), steps/s | '
+        f'{fig["lockstep_composed_middleware_steps_per_s"]:.0f} | - |',
+        f'| `twsbr-launch` (monitor), steps/s (median) | {launch_c:.0f} | {launch_p:.0f} |',
         f'| no monitor / monitor (target <= {TARGET_MONITOR_RATIO}) | '
         f'{fig["lockstep_composed_monitor_ratio"]:.2f}: '
         f'{_met(fig["lockstep_composed_monitor_ratio"] <= TARGET_MONITOR_RATIO)} | '
@@ -608,15 +620,20 @@ def main(argv: list[str] | None = None) -> int:
           f'ROS_LOG_DIR={log_dir}', flush=True)
     t0 = time.monotonic()
     latencies: list[Latency] = []
-    runs: dict[str, list[Lockstep]] = {'composed': [], 'processes': []}
-    launcher = {}
+    runs: dict[str, list[Lockstep]] = {'composed': [], 'processes': [], 'middleware': []}
     try:
-        for _ in range(max(1, args.repeats)):  # interleaved: both modes see the same load
+        launches: dict[str, list[tuple[int, float, float, float | None]]] = {
+            'composed': [], 'processes': []}
+        for _ in range(max(1, args.repeats)):  # interleaved: the modes see the same load
             for mode in runs:
-                runs[mode].append(lockstep(env, composed=mode == 'composed'))
-        for mode in runs:
-            with tempfile.TemporaryDirectory(prefix='twsbr-bench-') as tmp:
-                launcher[mode] = lockstep_launcher(env, Path(tmp), composed=mode == 'composed')
+                runs[mode].append(lockstep(env, composed=mode != 'processes',
+                                           intraprocess=mode != 'middleware'))
+            for mode, done in launches.items():
+                with tempfile.TemporaryDirectory(prefix='twsbr-bench-') as tmp:
+                    done.append(lockstep_launcher(env, Path(tmp), composed=mode == 'composed'))
+        # the median run by steps/s (the machine's load varies from run to run)
+        launcher = {mode: sorted(done, key=lambda r: r[2])[len(done) // 2]
+                    for mode, done in launches.items()}
         if not args.quick:
             for label, executor, rate_hz, seconds, composed in (
                     REALTIME_RUNS + (SINGLE_RUNS if args.with_single else ())):
@@ -624,7 +641,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         os.close(lock_fd)
     elapsed = time.monotonic() - t0
-    fig = figures(runs['composed'], runs['processes'], launcher, latencies)
+    fig = figures(runs['composed'], runs['processes'], launcher, latencies, runs['middleware'])
     fig['machine_before'] = machine_before
     fig['load_after'] = ', '.join(f'{v:.2f}' for v in os.getloadavg())
     fig['bench_wall_s'] = round(elapsed)
@@ -646,6 +663,10 @@ def main(argv: list[str] | None = None) -> int:
               f'{TARGET_MONITOR_RATIO})')
         best = max(runs[mode], key=lambda r: r.steps_s)
         print(f'  {mode}: CPU per step [us], best no-monitor run: {_cpu(best.cpu_us_per_step)}')
+    rates = sorted(r.steps_s for r in runs['middleware'])
+    print(f'  {"composed, TWSBR_INTRAPROCESS=off":<38} {statistics.median(rates):>8.0f}  median '
+          f'of {len(rates)} ({", ".join(f"{r:.0f}" for r in rates)}): every message through '
+          'the middleware')
     if latencies:
         print()
         print(f'realtime, {REALTIME_SCENARIO.name}: measured_positions -> control_effort '

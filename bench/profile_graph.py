@@ -30,6 +30,10 @@ STEPS = int(PROFILE_S * 200) + 1
 GROUPS = (
     ('rclpy publish: serialize + DDS write', 'cumtime',
      r'rclpy/publisher\.py:\d+\(publish\)'),
+    ('in-process hand-over: queue and drain (twsbr_common.intraprocess)', 'tottime',
+     r'twsbr_common/intraprocess\.py'),
+    ('matched-subscription counts (get_subscription_count)', 'cumtime',
+     r'rclpy/publisher\.py:\d+\(get_subscription_count\)'),
     ('message objects: built on receipt and for outputs', 'tottime',
      r'/msg/_[a-z_]+\.py:\d+\(__init__\)|/msg/_[a-z_]+\.py:\d+\(__new__\)'),
     ('executor in C++: wait, take, deserialize, dispatch', 'tottime',

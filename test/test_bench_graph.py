@@ -26,7 +26,9 @@ def test_figures_name_what_issue_13_asks_for_and_the_block_shows_both_modes() ->
                        p99_ns=900e3, max_ns=3e6, over_deadline=2, behind=1, composed=True)
     rt_p = graph.Latency('processes', 500.0, 60.0, samples=30000, commanded=29990,
                          p50_ns=1.2e6, p99_ns=2.5e6, max_ns=9e6, over_deadline=9000)
-    fig = graph.figures(composed, processes, launcher, [rt, rt_p])
+    middleware = [graph.Lockstep(4001, 3.0, r, {'container': 700.0}) for r in (1300.0, 1200.0)]
+    fig = graph.figures(composed, processes, launcher, [rt, rt_p], middleware)
+    assert fig['lockstep_composed_middleware_steps_per_s'] == 1250.0
     assert fig['lockstep_composed_steps_per_s'] == 1950.0
     assert fig['lockstep_processes_steps_per_s'] == 950.0
     assert fig['lockstep_monitor_ratio'] == round(950.0 / 800.0, 3)
@@ -38,6 +40,8 @@ def test_figures_name_what_issue_13_asks_for_and_the_block_shows_both_modes() ->
     fig.update(machine_before='test machine', load_after='1.00')
     block = graph.markdown(json.loads(json.dumps(fig)))  # as read back from --json
     assert '| no monitor, steps/s (median of 2) | 1950 | 950 |' in block
+    assert '| every message through the middleware (`TWSBR_INTRAPROCESS=off`), steps/s | 1250 ' \
+        '| - |' in block
     assert '| composed | 1000 | 60 | 60000 | 300 | 900 | 3000 | 3 | p99 < 1 ms, 0 missed: ' \
         'not met |' in block
     assert '| processes | 500 | 60 | 30000 | 1200 | 2500 | 9000 | 9000 | p99 < 2 ms: not met |' \

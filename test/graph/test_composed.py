@@ -1,7 +1,8 @@
 """The four nodes composed in one process (``twsbr-launch --composed``, ``twsbr-container``).
 
 Lockstep composed equals the four processes and the offline run bit for bit; the recorders
-lose nothing; a composed real-time run balances; the container's command line.
+lose nothing; a composed real-time run balances, and serves a subscriber in another process;
+the container's command line.
 """
 
 from __future__ import annotations
@@ -9,13 +10,20 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.context import Context
+from rclpy.node import Node
 from rosbags.rosbag2 import Reader
+from sensor_msgs.msg import JointState
 
 from twsbr_bringup.container import GRAPH, component_names, container_command
+from twsbr_common.executors import make_executor
+from twsbr_common.qos import DATA_QOS
+from twsbr_common.runtime import stamp_ns
 from twsbr_core.loop import COLUMNS
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario
@@ -119,6 +127,49 @@ def test_container_runs_the_graph_and_exits_with_the_simulator(
     proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert 'end of scenario: 201 samples' in proc.stderr
+
+
+@pytest.mark.ros
+def test_a_subscriber_in_another_process_gets_every_command_of_a_realtime_container(
+    ros_env: dict[str, str], context: Context
+) -> None:
+    """Real time: the simulator destroys its start-up subscription to control_effort, and a
+    subscriber in this process then gets control_effort through the middleware (not handed
+    over only to the observer in the container)."""
+    probe = Node('composed_probe', context=context)
+    stamps: dict[str, set[int]] = {'measured': set(), 'effort': set()}
+    probe.create_subscription(JointState, 'measured_positions', lambda m: stamps['measured'].add(
+        stamp_ns(m.header.stamp)), DATA_QOS)
+    probe.create_subscription(JointState, 'control_effort', lambda m: stamps['effort'].add(
+        stamp_ns(m.header.stamp)), DATA_QOS)
+    executor = make_executor(context)
+    executor.add_node(probe)
+    cmd = container_command(GRAPH, {'scenario': str(REALTIME_SCENARIO), 'mode': 'realtime',
+                                    'rate': 200.0, 'duration': 4.0, 'exit_at_end': True,
+                                    'wait_for_monitor': False})
+    proc = subprocess.Popen(cmd, env=ros_env, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(20):  # what is still on its way
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        _, stderr = proc.communicate(timeout=30)
+        executor.shutdown(timeout_sec=1.0)
+        probe.destroy_node()
+    assert proc.returncode == 0, stderr[-3000:]
+    # The simulator does not wait for the probe, which may be matched only a second or so in:
+    # from the first command it sees on, every measurement it sees has its command too.
+    measured, effort = stamps['measured'], stamps['effort']
+    first = min(effort, default=None)
+    assert first is not None, f'no control_effort here, {len(measured)} measurements'
+    after = sorted(ns for ns in measured if ns >= first)
+    missing = [ns for ns in after if ns not in effort]
+    assert missing[:-1] == [], f'{len(missing)} of {len(after)} without control_effort here'
+    assert len(after) >= 200, stderr[-3000:]  # at least 1 s of the 4 s
 
 
 @pytest.mark.ros

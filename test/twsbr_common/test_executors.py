@@ -97,6 +97,8 @@ def test_executor_from_environment(context: Context, monkeypatch: pytest.MonkeyP
     [
         ({"TWSBR_EXECUTOR": "multi"},
          "TWSBR_EXECUTOR must be one of ('events', 'single'), got 'multi'"),
+        ({"TWSBR_INTRAPROCESS": "maybe"},
+         "TWSBR_INTRAPROCESS must be one of ('on', 'off'), got 'maybe'"),
         ({"ROS_DOMAIN_ID": "500"}, "ROS_DOMAIN_ID must be an integer in [0, 232], got '500'"),
         ({"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID must be an integer in [0, 232], got 'abc'"),
         ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "bogus"},
@@ -111,5 +113,6 @@ def test_bad_environment_values_are_refused(env: dict[str, str], message: str) -
 
 def test_good_environment_values_pass() -> None:
     check_environment({})
-    check_environment({"TWSBR_EXECUTOR": "single", "ROS_DOMAIN_ID": "232",
+    check_environment({"TWSBR_EXECUTOR": "single", "TWSBR_INTRAPROCESS": "Off",
+                       "ROS_DOMAIN_ID": "232",
                        "ROS_AUTOMATIC_DISCOVERY_RANGE": "subnet"})

@@ -2,16 +2,17 @@
 
 The rclpy counterpart of an rclcpp component container: the nodes named on the command line
 are built in one process, in one rclpy context, and spun by one
-:func:`~twsbr_common.executors.make_executor` executor (the EventsExecutor by default), so a
-message between two of them costs one in-process DDS delivery and one callback instead of a
-round trip through the loopback and a second Python process::
+:func:`~twsbr_common.executors.make_executor` executor (the EventsExecutor by default), and a
+message between two of them is handed over in the process while nobody else listens
+(:mod:`twsbr_common.intraprocess`) instead of a round trip through the loopback and a second
+Python process::
 
     twsbr-container sim observer reference controller --ros-args -p use_sim_time:=true \\
         -p twsbr_sim:duration:=5.0 -p twsbr_observer:rate:=200.0
 
 (``ros2 run twsbr_bringup twsbr-container ...`` in a colcon install). The topic contract is
-the one of the separate processes: every message still goes through the middleware, so
-recorders, other processes and other RMWs see every topic. Each node keeps its own entry
+the one of the separate processes: a topic that recorders, other processes or other RMWs
+subscribe to goes through the middleware, to every subscriber. Each node keeps its own entry
 point and runs alone as before.
 
 Parameters: ``-p name:=value`` goes to every node of the process, and a node refuses a

@@ -63,7 +63,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_bringup.container import GRAPH, BagRecorder, compose
 from twsbr_bringup.processes import exited_early, stop_processes
-from twsbr_common import topics
+from twsbr_common import intraprocess, topics
 from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
 from twsbr_common.params import node_parameters, process_commands
@@ -73,8 +73,9 @@ from twsbr_common.runtime import (
     LATCHED_QOS,
     one_line,
     spin_until,
+    stamp_ns,
 )
-from twsbr_common.series import SERIES_TOPICS, SeriesBuilder
+from twsbr_common.series import SERIES_TOPICS, SeriesBuilder, row_values
 from twsbr_core.params import ConfigError
 from twsbr_core.scenario import load_scenario
 from twsbr_core.timebase import ns_from_time, period_ns
@@ -156,6 +157,9 @@ class Monitor(Node):
             self.create_subscription(Empty, BAG_READY, self._on_bag_ready, LATCHED_QOS)
         #: topic -> {stamp [ns]: serialized message}
         self.messages: dict[str, dict[int, bytes]] = {topic: {} for topic, _ in TOPIC_BITS}
+        #: topic -> {stamp [ns]: row values}, of the messages handed over in the process
+        self.values: dict[str, dict[int, tuple[float, ...] | None]] = {
+            t: {} for t, _ in TOPIC_BITS}
         self.masks: dict[int, int] = {}
         self.first_wall: float | None = None
         self.last_wall: float | None = None
@@ -170,7 +174,7 @@ class Monitor(Node):
 
     def _receiver(self, topic: str, bit: int) -> Callable[[bytes], None]:
         """The callback of ``topic``'s raw subscription: file the message, mark its sample."""
-        messages, masks = self.messages[topic], self.masks
+        messages, values, masks = self.messages[topic], self.values[topic], self.masks
         ground_truth = bit == _GT
 
         def receive(data: bytes) -> None:
@@ -178,6 +182,19 @@ class Monitor(Node):
             if ns is None:  # not CDR (no rmw delivers that): the sample is reported missing
                 return
             messages[ns] = data
+            mark(ns)
+
+        def receive_message(msg: Any) -> None:
+            # Handed over in the process (twsbr_common.intraprocess): its row values copied
+            # now, as the publisher refills the object for its next sample. A tuple of floats,
+            # which the garbage collector stops tracking, as it never tracks the bytes of the
+            # serialized path: a run's thousands of lists made every full collection slower.
+            ns = stamp_ns(msg.header.stamp)
+            row = row_values(topic, msg)
+            values[ns] = None if row is None else tuple(row)
+            mark(ns)
+
+        def mark(ns: int) -> None:
             mask = masks.get(ns, 0) | bit
             masks[ns] = mask
             if ground_truth:
@@ -189,6 +206,7 @@ class Monitor(Node):
                 self._own_ready = True
                 self._maybe_ready()
 
+        receive.local_callback = receive_message  # type: ignore[attr-defined]
         return receive
 
     def _on_bag_ready(self, msg: Empty) -> None:
@@ -218,6 +236,9 @@ class Monitor(Node):
             msg_type = MONITORED_TYPES[topic]
             for data in list(by_stamp.values()):
                 builder.add(topic, deserialize_message(data, msg_type))
+        for topic, by_stamp in self.values.items():
+            for ns, values in list(by_stamp.items()):
+                builder.add_values(topic, ns, values)
         return builder.series()
 
 
@@ -412,6 +433,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             for s, handler in previous.items():
                 signal.signal(s, handler)
             return report_error(one_line(exc), PROG)
+        intraprocess.connect([*composed, monitor], executor)
         for node in composed:
             executor.add_node(node)
         if args.record:

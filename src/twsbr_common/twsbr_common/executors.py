@@ -48,6 +48,27 @@ def make_executor(context: Context | None = None, kind: str | None = None) -> Ex
     return EventsExecutor(context=context)
 
 
+#: Environment variable that switches :mod:`twsbr_common.intraprocess` (composed nodes hand
+#: messages over; nothing is sent on a topic nobody listens to): ``on`` (default) or ``off``
+#: (every message through the middleware, e.g. to compare the two: ``bench/graph.py``).
+INTRAPROCESS_ENV = 'TWSBR_INTRAPROCESS'
+INTRAPROCESS_VALUES = ('on', 'off')
+
+
+def intraprocess_enabled(environ: Mapping[str, str] | None = None) -> bool:
+    """Whether ``TWSBR_INTRAPROCESS`` (default ``on``) lets :mod:`twsbr_common.intraprocess`
+    link the publishers.
+
+    :raises ValueError: a value not in :data:`INTRAPROCESS_VALUES`.
+    """
+    env = os.environ if environ is None else environ
+    value = env.get(INTRAPROCESS_ENV, '').strip().lower() or 'on'
+    if value not in INTRAPROCESS_VALUES:
+        raise ValueError(f'{INTRAPROCESS_ENV} must be one of {INTRAPROCESS_VALUES}, '
+                         f'got {env[INTRAPROCESS_ENV]!r}')
+    return value == 'on'
+
+
 #: Values of ``ROS_AUTOMATIC_DISCOVERY_RANGE`` rcl understands.
 DISCOVERY_RANGES = ('OFF', 'LOCALHOST', 'SUBNET', 'SYSTEM_DEFAULT')
 #: Largest ``ROS_DOMAIN_ID`` whose Fast DDS ports exist (above it rmw aborts the process).
@@ -57,7 +78,8 @@ MAX_DOMAIN_ID = 232
 def check_environment(environ: Mapping[str, str] | None = None) -> None:
     """Refuse environment values that would otherwise end in a traceback or an abort.
 
-    Checks ``TWSBR_EXECUTOR`` (:data:`EXECUTORS`), ``ROS_DOMAIN_ID`` (an integer in
+    Checks ``TWSBR_EXECUTOR`` (:data:`EXECUTORS`), ``TWSBR_INTRAPROCESS``
+    (:data:`INTRAPROCESS_VALUES`), ``ROS_DOMAIN_ID`` (an integer in
     [0, :data:`MAX_DOMAIN_ID`]) and ``ROS_AUTOMATIC_DISCOVERY_RANGE``
     (:data:`DISCOVERY_RANGES`, which rcl would otherwise replace by LOCALHOST with a warning);
     unset or empty is fine for each.
@@ -69,6 +91,10 @@ def check_environment(environ: Mapping[str, str] | None = None) -> None:
     kind = env.get(EXECUTOR_ENV, '').strip().lower()
     if kind and kind not in EXECUTORS:
         raise ConfigError(f'{EXECUTOR_ENV} must be one of {EXECUTORS}, got {env[EXECUTOR_ENV]!r}')
+    try:
+        intraprocess_enabled(env)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     domain = env.get('ROS_DOMAIN_ID', '').strip()
     if domain and not (domain.isdigit() and int(domain) <= MAX_DOMAIN_ID):
         raise ConfigError(f'ROS_DOMAIN_ID must be an integer in [0, {MAX_DOMAIN_ID}], '

@@ -58,6 +58,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from twsbr_core.params import ConfigError
 from twsbr_core.timebase import NS_PER_S, split_ns
 
+from . import intraprocess
 from .executors import check_environment, make_executor
 from .qos import (  # noqa: F401 - the QoS profiles are re-exported for the nodes
     CLOCK_QOS,
@@ -306,6 +307,9 @@ def run_nodes(
         nodes[0].create_timer(WAKE_PERIOD_S, _no_op,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         executor = make_executor()
+        # Composed nodes hand messages over while nobody else listens; a topic nobody
+        # listens to costs no serialization.
+        intraprocess.connect(nodes, executor)
         for node in nodes:
             executor.add_node(node)
         done = next((d for d in (getattr(n, 'done', None) for n in nodes) if d), None)

@@ -92,6 +92,11 @@ def _column_topics() -> dict[str, str]:
 COLUMN_TOPICS = _column_topics()
 
 
+def row_values(topic: str, msg: Any) -> list[float] | None:
+    """The columns a message of relative ``topic`` fills (copied out of it), or None."""
+    return SERIES_TOPICS[topic][2](msg)
+
+
 class SeriesBuilder:
     """Rows of :data:`COLUMNS` keyed by header stamp (integer ns), filled topic by topic."""
 
@@ -101,11 +106,14 @@ class SeriesBuilder:
 
     def add(self, topic: str, msg: Any) -> None:
         """Put the message of relative ``topic`` (a key of :data:`SERIES_TOPICS`) in its row."""
-        _type, first, extract = SERIES_TOPICS[topic]
-        values = extract(msg)
+        self.add_values(topic, _stamp_ns(msg.header.stamp), row_values(topic, msg))
+
+    def add_values(self, topic: str, ns: int, values: Sequence[float] | None) -> None:
+        """Put ``values`` (:func:`row_values` of a message of ``topic`` stamped ``ns`` [ns])
+        in the row; None puts nothing."""
         if values is None:
             return
-        ns = _stamp_ns(msg.header.stamp)
+        _type, first, _extract = SERIES_TOPICS[topic]
         row = self.rows.get(ns)
         if row is None:
             row = [math.nan] * len(COLUMNS)
