@@ -1,6 +1,6 @@
 """ROS graph benchmark: lockstep throughput and real-time latency of the four node processes.
 
-Run from the repository root (about 3.5 minutes; ``--quick``: lockstep only, about 1)::
+Run from the repository root (about 6 minutes; ``--quick``: lockstep only, about 2)::
 
     .venv/bin/python bench/graph.py
 
@@ -77,7 +77,7 @@ TARGET_COMPOSED_STEPS_S = 3000.0
 TARGET_STEPS_S = 2000.0
 TARGET_MONITOR_RATIO = 1.2
 #: Lockstep runs without the monitor (the median is compared with the target).
-LOCKSTEP_REPEATS = 3
+LOCKSTEP_REPEATS = 5
 REALTIME_S = 60.0
 #: Real-time runs: (label, TWSBR_EXECUTOR, rate [Hz], simulated/wall seconds, composed).
 REALTIME_RUNS = (
@@ -474,6 +474,10 @@ def figures(composed: list[Lockstep], processes: list[Lockstep],
     return out
 
 
+def _runs(rates: list[float]) -> str:
+    return ', '.join(f'{r:.0f}' for r in sorted(rates))
+
+
 def _met(ok: bool) -> str:
     return 'met' if ok else 'not met'
 
@@ -499,6 +503,8 @@ def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
         '|---|---|---|',
         f'| no monitor, steps/s (median of {len(fig["lockstep_composed_runs"])}) | '
         f'{comp:.0f} | {proc:.0f} |',
+        f'| the runs, steps/s | {_runs(fig["lockstep_composed_runs"])} | '
+        f'{_runs(fig["lockstep_processes_runs"])} |',
         f'| target | >= {TARGET_COMPOSED_STEPS_S:.0f}: {_met(comp >= TARGET_COMPOSED_STEPS_S)} | '
         f'>= {TARGET_STEPS_S:.0f}: {_met(proc >= TARGET_STEPS_S)} |',
         f'| every message through the middleware (`TWSBR_INTRAPROCESS=off`), steps/s | '

@@ -40,6 +40,7 @@ def test_figures_name_what_issue_13_asks_for_and_the_block_shows_both_modes() ->
     fig.update(machine_before='test machine', load_after='1.00')
     block = graph.markdown(json.loads(json.dumps(fig)))  # as read back from --json
     assert '| no monitor, steps/s (median of 2) | 1950 | 950 |' in block
+    assert '| the runs, steps/s | 1900, 2000 | 900, 1000 |' in block
     assert '| every message through the middleware (`TWSBR_INTRAPROCESS=off`), steps/s | 1250 ' \
         '| - |' in block
     assert '| composed | 1000 | 60 | 60000 | 300 | 900 | 3000 | 3 | p99 < 1 ms, 0 missed: ' \

@@ -23,6 +23,9 @@ message (stamp in place, arrays rebound) only in a later callback, which the exe
 after the queue's earlier entries: the drain runs until the queue is empty, or for at most
 :data:`DRAIN_BATCH` entries, then lets the executor run its other events (timers, services,
 Ctrl-C) before going on, which a lockstep graph, whose loop never empties the queue, needs.
+Those other events do not refill a queued message: a real-time tick's chain is about ten
+entries, drained before the next tick, and in lockstep the simulator's watchdog only
+republishes a stalled sample as it is.
 (The EventsExecutor has no guard conditions; its tasks cost about 8 us each, one per drain.)
 
 A publisher nobody is matched to (no local subscription and no other, e.g. the controller's
