@@ -18,6 +18,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
@@ -69,6 +70,14 @@ def _other_process(ros_env: dict[str, str]
     return other, listener, remote, other_executor
 
 
+def _wait_matched(pub: Publisher, count: int) -> None:
+    """Until ``pub`` has ``count`` matched subscriptions (discovery of another participant)."""
+    end = time.monotonic() + SPIN_S
+    while pub.get_subscription_count() < count and time.monotonic() < end:
+        time.sleep(0.02)
+    assert pub.get_subscription_count() == count
+
+
 def _connect(a: Node, b: Node, executor: Executor) -> intraprocess.LocalBus:
     bus = intraprocess.connect([a, b], executor)
     assert bus is not None
@@ -104,10 +113,7 @@ def test_the_middleware_carries_a_topic_once_another_process_listens(
     bus = _connect(a, b, executor)
     other, listener, remote, other_executor = _other_process(ros_env)
     try:
-        end = time.monotonic() + SPIN_S
-        while pub.get_subscription_count() < 2 and time.monotonic() < end:
-            time.sleep(0.02)
-        assert pub.get_subscription_count() == 2
+        _wait_matched(pub, 2)
         sent = _joint_state(7)
         pub.publish(sent)
         _spin_until(executor, lambda: len(local) == 1)
@@ -139,9 +145,7 @@ def test_a_destroyed_subscription_is_unlinked_and_others_still_get_every_message
     assert gone == [] and kept[0].header.stamp.nanosec == 1
     other, listener, remote, other_executor = _other_process(ros_env)
     try:
-        end = time.monotonic() + SPIN_S
-        while pub.get_subscription_count() < 2 and time.monotonic() < end:
-            time.sleep(0.02)
+        _wait_matched(pub, 2)
         pub.publish(_joint_state(2))
         _spin_until(executor, lambda: len(kept) == 2)
         _spin_until(other_executor, lambda: len(remote) == 1)
@@ -197,9 +201,7 @@ def test_a_publisher_nobody_listens_to_sends_nothing_until_somebody_does(
     assert written == []
     other, listener, remote, other_executor = _other_process(ros_env)
     try:
-        end = time.monotonic() + SPIN_S
-        while pub.get_subscription_count() < 1 and time.monotonic() < end:
-            time.sleep(0.02)
+        _wait_matched(pub, 1)
         pub.publish(_joint_state(2))
         _spin_until(other_executor, lambda: len(remote) == 1)
         assert [m.header.stamp.nanosec for m in written] == [2]
