@@ -1,16 +1,26 @@
 """twsbr_testing.stalls.rerun_after_machine_stall: a failed real-time run is run once
 more only when the machine itself stalled meanwhile (here: the test process stopped with
-SIGSTOP for 0.4 s, as a descheduled VM stops every process)."""
+SIGSTOP for 0.4 s, as a descheduled VM stops every process); cpu_ticks and steal_fraction,
+the hypervisor's share of one CPU."""
 
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
+import time
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
-from twsbr_testing.stalls import MACHINE_STALL_S, StallWatch, rerun_after_machine_stall
+from twsbr_testing.stalls import (
+    MACHINE_STALL_S,
+    StallWatch,
+    cpu_ticks,
+    rerun_after_machine_stall,
+    steal_fraction,
+)
 
 STOPPED_S = 0.4
 
@@ -64,3 +74,32 @@ def test_a_failure_during_a_stall_is_run_once_more_and_must_pass() -> None:
 
     with pytest.raises(AssertionError, match='fell again'):
         always_fails()
+
+
+def test_cpu_ticks_count_up_and_an_unknown_cpu_has_none() -> None:
+    cpu = min(os.sched_getaffinity(0))
+    start, (stolen, total) = time.monotonic(), cpu_ticks(cpu)
+    assert 0 <= stolen <= total and total > 0
+    time.sleep(0.2)
+    elapsed, (later_stolen, later_total) = time.monotonic() - start, cpu_ticks(cpu)
+    # The CPU's time passes at USER_HZ ticks a second, busy or idle (the reads' own 10 ms
+    # granularity either side).
+    hz = os.sysconf('SC_CLK_TCK')
+    assert later_stolen >= stolen
+    assert abs((later_total - total) - elapsed * hz) <= 2 + 0.1 * elapsed * hz
+    assert cpu_ticks(10**6) == (0, 0)
+
+
+def test_steal_fraction_sums_the_intervals() -> None:
+    assert steal_fraction([(1, 10), (3, 10)]) == pytest.approx(0.2)
+    assert steal_fraction([(3, 100)]) == pytest.approx(0.03)
+    assert steal_fraction([]) == 0.0
+    assert steal_fraction([(0, 0)]) == 0.0
+
+
+@given(st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 10**6))))
+def test_steal_fraction_is_a_share(pairs: list[tuple[int, int]]) -> None:
+    ticks = [(min(a, b), max(a, b)) for a, b in pairs]  # stolen <= total
+    share = steal_fraction(ticks)
+    assert 0.0 <= share <= 1.0
+    assert share == 0.0 or any(s for s, _ in ticks)

@@ -66,6 +66,7 @@ from twsbr_common.cdr import cdr_stamp_ns
 
 from .fault_harness import fault_scenario
 from .netbed import ROBOT_ADDRESS, Host, TwoHostBed, audit_sockets, netns_inode_of
+from .stalls import cpu_ticks, steal_fraction
 
 DISCOVERY_MODES = ('subnet', 'server')
 DISCOVERY_SERVER_PORT = 11811
@@ -124,6 +125,8 @@ class Window:
     label: str  # alone | healthy | misbehaving | tools | link
     start_ns: int  # system clock
     end_ns: int
+    #: (stolen, total) clock ticks of the robot's CPU over the window (:func:`cpu_ticks`).
+    robot_ticks: tuple[int, int] = (0, 0)
 
 
 @dataclasses.dataclass
@@ -164,6 +167,9 @@ class BedRun:
     load_after: tuple[float, float, float]
     robot_priority: int  # SCHED_RR priority the robot's processes got (0: none)
     laptop_priority: int  # SCHED_RR priority the laptop's processes got (0: none)
+    #: (stolen, total) ticks of the robot's CPU from the first window's start to the last
+    #: one's end (:func:`cpu_ticks`).
+    robot_ticks: tuple[int, int] = (0, 0)
 
     # ------------------------------------------------------------------------------
     def period_ns(self) -> int:
@@ -230,6 +236,17 @@ class BedRun:
 
     def max_abs_psi(self) -> float:
         return max((abs(p) for _, p in self.psi), default=math.nan)
+
+    def steal(self, label: str | None = None) -> float:
+        """Stolen share of the robot's CPU time in windows ``label`` (None: over the whole
+        measured run, transitions included)."""
+        if label is None:
+            return steal_fraction([self.robot_ticks])
+        return steal_fraction([w.robot_ticks for w in self.windows if w.label == label])
+
+    def worst_window_steal(self) -> float:
+        """The largest stolen share of the robot's CPU in any one window."""
+        return max((steal_fraction([w.robot_ticks]) for w in self.windows), default=0.0)
 
     def fell(self) -> bool:
         return self.diagnostics.get('twsbr_sim', {}).get('fell') == 'True'
@@ -409,10 +426,16 @@ def can_use_priority(priority: int) -> bool:
 def cpu_prefixes() -> tuple[list[str], list[str]]:
     """``taskset`` prefixes (robot, laptop): the first and the last CPU of this process's
     set, as two hosts would each have their own (nothing with a single CPU)."""
-    cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2:
+    cpus = host_cpus()
+    if cpus is None:
         return [], []
-    return ['taskset', '-c', str(cpus[0])], ['taskset', '-c', str(cpus[-1])]
+    return ['taskset', '-c', str(cpus[0])], ['taskset', '-c', str(cpus[1])]
+
+
+def host_cpus() -> tuple[int, int] | None:
+    """(robot, laptop) CPU: the first and the last of this process's set (None: one CPU)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return (cpus[0], cpus[-1]) if len(cpus) >= 2 else None
 
 
 def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
@@ -424,6 +447,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
     sim_env = ros_env(base_env, plan.discovery, workdir / 'robot_log', super_client=True)
     laptop_env = ros_env(base_env, plan.discovery, workdir / 'laptop_log', super_client=True)
     robot_cpu, laptop_cpu = cpu_prefixes()
+    robot_cpu_index = (host_cpus() or (0, 0))[0]
 
     priority = plan.robot_priority if can_use_priority(plan.robot_priority) else 0
 
@@ -453,6 +477,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
         echo_csv = workdir / 'echo.csv'
         windows: list[Window] = []
         link_down = (0, 0)
+        run_ticks = (0, 0)
         sockets_seen, violations, outside = 0, [], []
         interfaces = {}
         groups = {}
@@ -467,16 +492,21 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
 
         now = time.time_ns
 
+        def ticks_since(before: tuple[int, int]) -> tuple[int, int]:
+            stolen, total = cpu_ticks(robot_cpu_index)
+            return stolen - before[0], total - before[1]
+
         def window(label: str, seconds: float) -> None:
-            start = now()
+            start, ticks = now(), cpu_ticks(robot_cpu_index)
             time.sleep(seconds)
-            windows.append(Window(label, start, now()))
+            windows.append(Window(label, start, now(), ticks_since(ticks)))
 
         try:
             first = probe_lines.wait_for('first-sample', START_TIMEOUT_S)
             if first is None:
                 raise RuntimeError(f'the robot graph did not start within {START_TIMEOUT_S:g} s')
             time.sleep(max(0.0, plan.settle_s - (now() - int(first.split()[1])) * 1e-9))
+            run_start = cpu_ticks(robot_cpu_index)
             window('alone', plan.alone_s)
             # The laptop.
             ps.start('record', laptop, [*laptop_cpu, py, '-m', 'twsbr_tools.record', '-o', str(bag),
@@ -506,19 +536,19 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
                 tell('spin off', 'idle')
                 remote['stopped'].send_signal(signal.SIGSTOP)
                 time.sleep(0.25)
-                start = now()
+                start, ticks = now(), cpu_ticks(robot_cpu_index)
                 time.sleep(plan.window_s)
                 remote['stopped'].send_signal(signal.SIGCONT)
                 tell('sleep 0', 'slow')
                 tell('spin on', 'idle')
                 time.sleep(AFTER_RESUME_S)  # a catch-up burst after the stall counts too
-                windows.append(Window('misbehaving', start, now()))
+                windows.append(Window('misbehaving', start, now(), ticks_since(ticks)))
                 time.sleep(0.25)
             window('healthy', plan.window_s)  # every misbehaving window has one either side
             tell('unsub')
             time.sleep(1.0)  # unmatched (not measured)
             window('tools', plan.tools_s)
-            start = now()
+            start, ticks = now(), cpu_ticks(robot_cpu_index)
             # The interval the link was certainly down: from the down command's return to the
             # up command's start (the link comes up inside that command, and on a loaded
             # machine `ip` may return tens of milliseconds later).
@@ -528,7 +558,8 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
             link_down = (down, now())
             bed.set_link(True)
             time.sleep(plan.after_link_s)
-            windows.append(Window('link', start, now()))
+            windows.append(Window('link', start, now(), ticks_since(ticks)))
+            run_ticks = ticks_since(run_start)
             # Every process of the bed, while all are still running.
             live = {n: p for n, p in ps.procs.items() if p.poll() is None}
             sockets_seen, violations = audit_sockets(p.pid for p in live.values())
@@ -580,6 +611,7 @@ def run_bed(plan: Plan, base_env: dict[str, str], workdir: Path) -> BedRun:
         load_after=os.getloadavg(),
         robot_priority=priority,
         laptop_priority=laptop_priority,
+        robot_ticks=run_ticks,
     )
 
 
@@ -622,6 +654,10 @@ def summary(run: BedRun) -> dict[str, Any]:
         'socket_violations': run.socket_violations,
         'load_before': [round(v, 1) for v in run.load_before],
         'load_after': [round(v, 1) for v in run.load_after],
+        # Stolen share of the robot's CPU: per window kind, the worst window, the whole run.
+        'steal': {label: round(run.steal(label), 4) for label in LABELS},
+        'steal_worst_window': round(run.worst_window_steal(), 4),
+        'steal_run': round(run.steal(), 4),
     }
 
 
@@ -639,7 +675,8 @@ def one_line(s: dict[str, Any]) -> str:
         + f"; recorder received {min(received, default=0)}-{max(received, default=0)}, lost "
         f"{min(lost, default=0)}-{max(lost, default=0)} per topic "
         f"({s['published_while_down']} published while down); max|psi| "
-        f"{s['max_abs_psi_rad']}; load {s['load_before']} -> {s['load_after']}"
+        f"{s['max_abs_psi_rad']}; load {s['load_before']} -> {s['load_after']}; robot CPU "
+        f"stolen {s['steal_run']:.1%} (worst window {s['steal_worst_window']:.1%})"
     )
 
 

@@ -3,6 +3,8 @@
 On a shared 2-core VM every process of a graph can be descheduled at once for a fifth of a
 second or more; a real-time run then fails for reasons no node controls (its watchdogs fire
 as designed). :func:`rerun_after_machine_stall` runs such a test once more, and only then.
+The hypervisor's share of a CPU (:func:`cpu_ticks`, steal time) tells the same for one CPU
+over an interval, where a stall of the whole machine is too coarse a test.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import functools
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 #: A sleeping thread of the test process that wakes this much later than asked [s] means the
@@ -70,3 +72,29 @@ def rerun_after_machine_stall(test: Callable[..., None]) -> Callable[..., None]:
         test(*args, **kwargs)
 
     return attempt
+
+
+def cpu_ticks(cpu: int) -> tuple[int, int]:
+    """(stolen, total) clock ticks (``USER_HZ``, 10 ms) of CPU ``cpu`` since boot, from
+    ``/proc/stat``.
+
+    Stolen ("steal"): time the hypervisor ran something else while this virtual CPU had work
+    to do. A shared VM's host takes a CPU away for tens of milliseconds at a time (measured
+    here: 22 % of a 2 s interval of the network bed's robot CPU, while the VM itself left that
+    CPU 25 % idle), which no scheduling inside the VM can prevent; a real-time test measures
+    it so that it is not taken for an effect of what the test varies. (0, 0) when the kernel
+    does not report the CPU.
+    """
+    with open('/proc/stat') as stat:
+        for line in stat:
+            name, *fields = line.split()
+            if name == f'cpu{cpu}':
+                ticks = [int(f) for f in fields[:8]]  # user .. steal (guest is in user)
+                return ticks[7], sum(ticks)
+    return 0, 0
+
+
+def steal_fraction(ticks: Sequence[tuple[int, int]]) -> float:
+    """Stolen share of the summed (stolen, total) tick pairs (0 when they hold no time)."""
+    total = sum(t for _, t in ticks)
+    return sum(s for s, _ in ticks) / total if total else 0.0
