@@ -14,12 +14,17 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from twsbr_testing import stalls
 from twsbr_testing.stalls import (
+    CPU_STEAL_S,
     MACHINE_STALL_S,
+    USER_HZ,
     StallWatch,
     cpu_ticks,
     rerun_after_machine_stall,
     steal_fraction,
+    steal_ticks,
+    worst_stolen_s,
 )
 
 STOPPED_S = 0.4
@@ -103,3 +108,62 @@ def test_steal_fraction_is_a_share(pairs: list[tuple[int, int]]) -> None:
     share = steal_fraction(ticks)
     assert 0.0 <= share <= 1.0
     assert share == 0.0 or any(s for s, _ in ticks)
+
+
+def test_worst_stolen_is_the_most_one_cpu_lost_between_first_and_last() -> None:
+    assert worst_stolen_s([]) == 0.0
+    assert worst_stolen_s([(0.0, {0: 5, 1: 7})]) == 0.0
+    samples = [(0.0, {0: 5, 1: 7}), (0.5, {0: 6, 1: 9}), (1.0, {0: 8, 1: 27})]
+    assert worst_stolen_s(samples) == pytest.approx(20 / USER_HZ)
+    assert worst_stolen_s(samples[:2]) == pytest.approx(2 / USER_HZ)
+    # A CPU that appeared (hot-plugged) between the samples is left out.
+    assert worst_stolen_s([(0.0, {0: 5}), (1.0, {0: 6, 1: 500})]) == pytest.approx(1 / USER_HZ)
+
+
+def test_steal_ticks_has_every_cpu_of_cpu_ticks() -> None:
+    ticks = steal_ticks()
+    assert set(os.sched_getaffinity(0)) <= set(ticks)
+    for cpu, stolen in ticks.items():
+        assert 0 <= stolen <= cpu_ticks(cpu)[0]
+
+
+def fake_steal(monkeypatch: pytest.MonkeyPatch, per_sample: int) -> None:
+    """steal_ticks as if the hypervisor took ``per_sample`` ticks of CPU 0 between reads."""
+    count = iter(range(10**9))
+    monkeypatch.setattr(stalls, 'steal_ticks', lambda: {0: per_sample * next(count), 1: 0})
+
+
+def test_a_cpu_stolen_for_long_is_a_stall_and_a_failure_is_run_once_more(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    fake_steal(monkeypatch, per_sample=5)  # 5 ticks (50 ms) per 50 ms sample: all of CPU 0
+    with StallWatch() as watch:
+        time.sleep(0.5)
+    assert watch.worst < MACHINE_STALL_S  # the sleeper saw nothing
+    assert watch.worst_steal >= CPU_STEAL_S and watch.stalled()
+
+    calls = []
+
+    @rerun_after_machine_stall
+    def fails_once() -> None:
+        calls.append(1)
+        time.sleep(0.5)
+        if len(calls) == 1:
+            raise AssertionError('fell')
+
+    fails_once()
+    assert len(calls) == 2
+
+
+def test_a_little_steal_is_no_stall(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake_steal(monkeypatch, per_sample=0)
+    with StallWatch() as watch:
+        time.sleep(0.3)
+    assert watch.worst_steal == 0.0
+
+    @rerun_after_machine_stall
+    def fails() -> None:
+        time.sleep(0.3)
+        raise AssertionError('fell')
+
+    with pytest.raises(AssertionError, match='fell'):
+        fails()

@@ -108,6 +108,8 @@ class OrderResult:
     held: bool  # every ground truth stamped 0 read the initial state (not integrated)
     sample0_published: int  # ground truths stamped 0 seen (the priming republications)
     waited_s: float  # wall seconds from the first sample 0 seen to the first integrated step
+    #: longest wall gap [s] between two integrated steps (5 ms at 200 Hz; a loop stall shows)
+    longest_step_gap_s: float
     returncodes: dict[str, int | None]
     logs: dict[str, str] = field(default_factory=dict)
 
@@ -131,7 +133,8 @@ class OrderResult:
             f"zero_steps={self.zero_steps_first_s} first_step_Nm={c0} "
             f"=cmd0={self.first_effort == self.command_0 and self.command_0 is not None} "
             f"held={self.held} sample0_x{self.sample0_published} waited={self.waited_s:.2f}s "
-            f"after_loop={self.step_after_loop_s * 1e3:.0f}ms"
+            f"after_loop={self.step_after_loop_s * 1e3:.0f}ms "
+            f"longest_step_gap={self.longest_step_gap_s * 1e3:.0f}ms"
         )
 
 
@@ -283,6 +286,8 @@ def _judge(order: tuple[str, ...], probe: _Probe, duration: float,
     waited = (first_effort[1] - sample0[0][0]) if first_effort and sample0 else math.nan
     command_0 = probe.commands.get(0)
     after_loop = (first_effort[1] - command_0[0]) if first_effort and command_0 else math.nan
+    walls = [wall for _, wall, _ in efforts]
+    longest_gap = max((b - a for a, b in zip(walls, walls[1:])), default=math.nan)
     return OrderResult(
         order=order,
         fell=fell,
@@ -297,6 +302,7 @@ def _judge(order: tuple[str, ...], probe: _Probe, duration: float,
         held=held,
         sample0_published=len(sample0),
         waited_s=waited,
+        longest_step_gap_s=longest_gap,
         returncodes=codes,
         logs=logs,
     )
