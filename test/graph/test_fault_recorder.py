@@ -3,11 +3,12 @@ as in test/graph/test_fault_injection.py) with a recorder killed mid-run, and wi
 of the wrong type on ``measured_positions``.
 
 Each run checks what test_fault_injection checks (no node crashed, torque within the limit,
-the robot kept balancing) and what the tools did: a SIGKILLed twsbr-record left a bag that
-``twsbr-record --reindex`` completes, gap-free up to at most 1 s before the kill; beside a
-``std_msgs/String`` impostor, twsbr-record and twsbr-echo record / print only the contract's
-``JointState`` messages, name the impostor and exit 3, and nothing is lost. ``pytest -s``
-prints the numbers the README's fault table quotes.
+the robot kept balancing; after the recorder's SIGKILL a safe stop is accepted only where the
+loop stalled after the kill: :func:`stall_after_kill`) and what the tools did: a
+SIGKILLed twsbr-record left a bag that ``twsbr-record --reindex`` completes, gap-free up to at
+most 1 s before the kill; beside a ``std_msgs/String`` impostor, twsbr-record and twsbr-echo
+record / print only the contract's ``JointState`` messages, name the impostor and exit 3, and
+nothing is lost. ``pytest -s`` prints the numbers the README's fault table quotes.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from twsbr_testing.fault_harness import (
     DURATION_S,
     Fault,
     Probe,
+    RunResult,
     assert_balanced,
     assert_no_crash_and_torque_limited,
     run_graph,
@@ -44,6 +46,8 @@ from twsbr_tools.loss import bag_stamps
 
 pytestmark = pytest.mark.ros
 STEP_NS = 5_000_000  # 200 Hz
+#: One wait [s] of Fast DDS's shared-memory port health check: a third of its 1 s timeout.
+HEALTH_CHECK_STEP_S = 0.333
 #: Recorded topics whose stamps are checked (published by the graph's nodes and the probe).
 CHECKED = ('/ground_truth/state', '/measured_positions', '/estimated_state', '/control_effort')
 
@@ -54,6 +58,51 @@ def _wait_for(predicate: Any, timeout: float, what: str) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f'timed out waiting for {what}')
         time.sleep(0.05)
+
+
+def stall_after_kill(result: RunResult, t_kill: float) -> str | None:
+    """If the run was stopped safely because the loop stalled after the kill: how.
+
+    Fast DDS's shared-memory transport checks a port before sending to it again after the
+    port's owner died, in the sending thread: up to ``healthy_check_timeout_ms`` (1 s) per port,
+    in steps of a third of it (README, fault table). Every node sends to the recorder's ports,
+    so after the recorder's SIGKILL a node's loop can stop for a third of a second up to whole
+    seconds (the simulator 2.0 and 3.0 s from the kill; the controller 0.55 s, 1.2 s after
+    it), and the controller then sees no control sample for longer than its
+    ``estimate_timeout``. It must then have done what it does at any silence: latched
+    ``stale_estimate`` and sent zero torque. None if the run does not show exactly that: a
+    stream at the probe silent for longer than :data:`HEALTH_CHECK_STEP_S` that ended after
+    the kill, the fault ``stale_estimate`` and a last command of zero.
+    """
+    name, (gap, ended_at) = max(result.gaps.items(), key=lambda item: item[1][0])
+    controller = result.diagnostics['twsbr_controller']
+    if not (gap > HEALTH_CHECK_STEP_S and ended_at >= t_kill - 0.01
+            and controller['fault'] == 'stale_estimate' and result.last_command == (0.0, 0.0)):
+        return None
+    return (f'{name} silent {gap:.3f} s (until t = {ended_at:.3f} s, kill at '
+            f'{t_kill:.3f} s); controller latched stale_estimate, '
+            f'{controller["zero_torque_samples"]} zero-torque samples: stopped safely')
+
+
+def _result(fault: str, gap: tuple[float, float], last: tuple[float, ...]) -> RunResult:
+    return RunResult(fell=True, finished=True, sample=600, max_applied_torque=0.0,
+                     max_commanded_torque=0.0, psi_final_max=1.4, last_command=last,
+                     diagnostics={'twsbr_controller': {'fault': fault,
+                                                       'zero_torque_samples': '146'}},
+                     levels={}, returncodes={}, stderr={}, gaps={'raw measurements': gap})
+
+
+def test_a_fall_counts_as_stopped_safely_only_after_a_stall_after_the_kill() -> None:
+    # The two runs that fell: the simulator silent 2.003 s from the kill at t = 2.01 s (CI),
+    # the controller's commands 0.552 s until t = 3.785 s (here); then zero torque.
+    for gap in [(2.003, 2.020), (0.552, 3.785)]:
+        assert 'stopped safely' in stall_after_kill(_result('stale_estimate', gap, (0.0, 0.0)),
+                                                    2.01)
+    for fault, gap, last in [('stale_estimate', (0.2, 2.020), (0.0, 0.0)),  # no stall
+                             ('stale_estimate', (2.003, 1.5), (0.0, 0.0)),  # before the kill
+                             ('fallen', (2.003, 2.020), (0.0, 0.0)),
+                             ('stale_estimate', (2.003, 2.020), (1.0, 1.0))]:
+        assert stall_after_kill(_result(fault, gap, last), 2.01) is None
 
 
 def test_recorder_killed_mid_run_then_reindexed(ros_env: dict[str, str], tmp_path: Path) -> None:
@@ -83,19 +132,22 @@ def test_recorder_killed_mid_run_then_reindexed(ros_env: dict[str, str], tmp_pat
             rec.kill()
             rec.wait()
     assert_no_crash_and_torque_limited(result)
-    assert_balanced(result)  # the graph never noticed
+    t_kill = result.extra['t_kill']
+    stall = stall_after_kill(result, t_kill)
+    if stall is None:
+        assert_balanced(result)  # the graph never noticed
     assert rec.returncode == -signal.SIGKILL and not (bag / 'metadata.yaml').exists()
     reindex = subprocess.run([sys.executable, '-m', 'twsbr_tools.record', '--reindex', str(bag)],
                              env=ros_env, capture_output=True, text=True, timeout=60)
     assert reindex.returncode == 0, reindex.stderr
-    t_kill = result.extra['t_kill']
     stamps = bag_stamps(bag, CHECKED)
     lost_s = {}
     for topic, found in stamps.items():
         first, last = min(found), max(found)
         assert len(found) == (last - first) // STEP_NS + 1, f'{topic}: a gap inside the bag'
         lost_s[topic] = t_kill - last / 1e9
-    print(f'\n[recorder SIGKILL] psi_final={result.psi_final_max:.3f} '
+    outcome = stall or 'kept balancing'
+    print(f'\n[recorder SIGKILL] {outcome}; psi_final={result.psi_final_max:.3f} '
           f'max_torque={result.max_applied_torque:.1f}; '
           f'{reindex.stderr.strip()}; kill at t = {t_kill:.3f} s; lost '
           'at the kill: ' + ', '.join(f'{t} {s:.3f} s ({round(s * 200)} samples)'

@@ -84,6 +84,9 @@ class RunResult:
     returncodes: dict[str, int | None]
     stderr: dict[str, str]
     extra: dict[str, Any] = field(default_factory=dict)
+    #: Per stream at the probe: the longest wall-time gap [s] between two of its messages and
+    #: the sample time [s] the run was at when it ended (:class:`LongestGap`).
+    gaps: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def rejected(self, node: str) -> dict[str, int]:
         """Rejections by ``topic.reason`` of one node, from its last diagnostics."""
@@ -416,6 +419,7 @@ def run_graph(
         returncodes=returncodes,
         stderr=stderr,
         extra=extra,
+        gaps={name: (gap.gap, gap.at) for name, gap in probe.gaps.items()},
     )
 
 
