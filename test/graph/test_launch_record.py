@@ -149,8 +149,13 @@ def test_launch_fails_loudly_when_the_bag_lost_messages(
     (error,) = [ln for ln in lines if ln.startswith('twsbr-launch: error: the bag')]
     assert f'the bag {out / "bag"} lost messages the run\'s time series has: ' in error
     assert '/measured_positions ' in error and ' of 2001 (' in error
-    assert 'twsbr-launch: record exited with status 1' in err
-    assert 'twsbr-record: LOST ' in err
+    assert 'twsbr-launch: record exited with status 1' in err, err[-3000:]
+    # Nothing else failed: the recorder's loss is the run's only problem.
+    others = [ln for ln in lines if ln.startswith('twsbr-launch: ')
+              and (' exited ' in ln or 'timeout after' in ln)
+              and not ln.startswith('twsbr-launch: record ')]
+    assert others == [], err[-3000:]
+    assert 'twsbr-record: LOST ' in err, err[-3000:]
 
 
 def _children(pid: int, needle: str) -> list[int]:

@@ -500,10 +500,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         context.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
+    # Every process that failed is named, also after another failure ended the run.
     for name, p in {**procs, **recorder}.items():
-        if p.returncode not in (0, None) and status == 0:
+        if p.returncode not in (0, None):
             print(f'twsbr-launch: {name} exited with status {p.returncode}', file=sys.stderr)
-            status = EXIT_NODE_FAILED
+            status = status or EXIT_NODE_FAILED
 
     series = monitor.series()
     n = len(series['t'])
