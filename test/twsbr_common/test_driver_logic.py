@@ -141,7 +141,7 @@ def test_realtime_starts_only_after_the_answer_and_a_command_after_it():
     assert logic.on_watchdog(t + PRIMING_PERIOD_S * 1.1, True) is Do.RESEND  # keeps priming
     assert logic.on_answer(t + 0.3, 0, 0) is Do.RESEND  # answered: once more, at once
     assert logic.on_answer(t + 0.31, 0, 0) is Do.NOTHING
-    assert logic.waiting_for() == ['a command after it (the actuation path)']
+    assert logic.waiting_for() == ['a command after that (the actuation path)']
     assert logic.phase is Phase.PRIMING
     assert logic.on_command(t + 0.32, C0, None, 0) is Do.START_CLOCK
     assert logic.command == C0 and logic.phase is Phase.RUNNING
@@ -150,13 +150,32 @@ def test_realtime_starts_only_after_the_answer_and_a_command_after_it():
     assert logic.on_watchdog(t + 10.0, True) is Do.NOTHING  # the wall clock runs it now
 
 
-def test_realtime_with_a_recorder_also_waits_for_recorder_ready():
+def test_realtime_with_a_recorder_starts_on_a_command_after_recorder_ready():
+    """Never on a command held from before: the actuation path's own watchdog may have
+    replaced it with zero meanwhile (the ros2_control adapter's, 0.2 s)."""
     logic = DriverLogic(rules(lockstep=False, wait_for_recorder=True))
     t = primed(logic)
     logic.on_answer(t, 0, 0)
     assert logic.on_command(t + 0.01, C0, None, 0) is Do.NOTHING
-    assert logic.waiting_for() == ['recorder_ready']
-    assert logic.on_recorder_ready(t + 0.02) is Do.START_CLOCK
+    assert logic.waiting_for() == ['recorder_ready', 'a command after both (the actuation path)']
+    assert logic.on_command(t + 0.5, (0.0, 0.0), None, 0) is Do.NOTHING  # a watchdog's zero
+    assert logic.on_recorder_ready(t + 1.2) is Do.RESEND  # at once: a command follows
+    assert logic.waiting_for() == ['a command after that (the actuation path)']
+    assert logic.on_watchdog(t + 1.2 + PRIMING_PERIOD_S * 1.1, True) is Do.RESEND
+    assert logic.phase is Phase.PRIMING
+    assert logic.on_command(t + 1.21, C0, None, 0) is Do.START_CLOCK
+    assert logic.command == C0
+
+
+def test_priming_keeps_the_adapters_command_watchdog_fed():
+    """Sample 0 goes out at least twice per default ``hold_timeout`` of the ros2_control
+    adapter (each answer is a command), and well within the controller's estimate_timeout."""
+    from twsbr_core.tunables import TUNABLES
+
+    hold_timeout, estimate_timeout = (TUNABLES[n].default for n in ('hold_timeout',
+                                                                    'estimate_timeout'))
+    assert hold_timeout >= 2 * PRIMING_PERIOD_S
+    assert estimate_timeout >= 4 * PRIMING_PERIOD_S
 
 
 def test_realtime_without_the_graph_starts_right_after_sample_0():
@@ -186,9 +205,8 @@ EVENTS = st.lists(st.tuples(
 @settings(max_examples=300, deadline=None)
 @given(events=EVENTS, recorder=st.booleans())
 def test_realtime_never_starts_before_answer_then_command(events, recorder):
-    """Whatever order the events come in: START_CLOCK comes once, only after the stamped
-    answer for sample 0 and a command received after it (and recorder_ready if waited for),
-    and sample 0 is never republished faster than at the answer or every priming period."""
+    """Whatever order the events come in: START_CLOCK comes once, only on a command received
+    after the stamped answer for sample 0 (and after recorder_ready if waited for)."""
     logic = DriverLogic(rules(lockstep=False, wait_for_recorder=recorder))
     now, answered_at, command_after, recorder_at, starts = 0.0, None, False, None, 0
     for kind, dt in events:
@@ -196,9 +214,9 @@ def test_realtime_never_starts_before_answer_then_command(events, recorder):
         if kind in ('watchdog', 'graph_lost'):
             do = logic.on_watchdog(now, kind == 'watchdog')
         elif kind == 'command':
+            command_after = (answered_at is not None and logic.phase is not Phase.WAITING
+                             and (not recorder or recorder_at is not None))
             do = logic.on_command(now, C0, None, 0)
-            command_after = command_after or (answered_at is not None
-                                              and logic.phase is not Phase.WAITING)
         elif kind == 'answer':
             do = logic.on_answer(now, 0, 0)
             if logic.answered and answered_at is None:
@@ -210,7 +228,7 @@ def test_realtime_never_starts_before_answer_then_command(events, recorder):
             recorder_at = now
         if do is Do.START_CLOCK:
             starts += 1
-            assert answered_at is not None and command_after
+            assert kind == 'command' and command_after
             assert not recorder or recorder_at is not None
         assert do not in (Do.STEP, Do.RESEND_STALLED, Do.WARN_STALLED)
     assert starts <= 1

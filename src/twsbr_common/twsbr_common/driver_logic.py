@@ -14,11 +14,17 @@ A plant driver (the model simulator ``twsbr_sim``, the MuJoCo plant) goes throug
       one, after a quiet ``drain`` when sample 0 went out more than once, since each
       publication yields one command), and the recorder's ``recorder_ready`` when waited for;
     * real time (``wait_for_answer``): a ``control_effort`` stamped t_0 (proof that
-      measurement -> observer -> reference -> controller -> driver is matched), then a command
-      on the driver's own actuation input received after it (proof that that link is matched
-      too), and ``recorder_ready`` when waited for. Sample 0 goes out again right after the
-      answer (so a command follows it at once) and every ``priming_period``, which also keeps
-      the controller's wall-clock stale-estimate watchdog fed while the driver waits.
+      measurement -> observer -> reference -> controller -> driver is matched) and
+      ``recorder_ready`` when waited for, then a command on the driver's own actuation input
+      received after both (proof that that link is matched too): the clock starts on that
+      command, never on an older one. Sample 0 goes out again right after the answer and after
+      ``recorder_ready`` (so a command follows at once) and every ``priming_period``, which
+      keeps the wall-clock watchdogs downstream fed while the driver waits: the controller's
+      stale estimate (0.5 s) and the actuation path's own command watchdog (the ros2_control
+      adapter's ``hold_timeout``, 0.2 s). A clean-clone CI run started the MuJoCo plant on
+      zero torque: the recorder was ready 1.2 s after the loop closed, sample 0 went out
+      every 0.2 s, the adapter's 0.2 s watchdog had zeroed the effort between two of them, and
+      the clock started on that held zero.
 ``running``
     lockstep: each command for the current sample steps the plant; with no command for
     ``command_timeout`` the sample is published again (stamped commands) or a stall is only
@@ -42,9 +48,10 @@ from dataclasses import dataclass
 #: Seconds the graph must stay connected before sample 0 is published (lets the matching of
 #: every publisher/subscriber pair finish, which the graph counts do not guarantee).
 BARRIER_GRACE_S = 0.5
-#: Period [s] of the republication of sample 0 while priming (below the controller's 0.5 s
-#: estimate_timeout, so a controller that has seen sample 0 does not latch a stale estimate).
-PRIMING_PERIOD_S = 0.2
+#: Period [s] of the republication of sample 0 while priming: half the ros2_control adapter's
+#: default 0.2 s ``hold_timeout`` (its command watchdog must not zero the effort between two
+#: answers), far below the controller's 0.5 s ``estimate_timeout`` (no stale-estimate latch).
+PRIMING_PERIOD_S = 0.1
 #: Unstamped lockstep commands: quiet time [s] after the last republication of sample 0 (and
 #: the last command) before the command count starts.
 DRAIN_S = 0.3
@@ -79,8 +86,8 @@ class DriverRules:
         lockstep: commands advance the plant sample by sample (else a wall-clock timer does).
         stamped_commands: lockstep commands carry the stamp of their sample (``control_effort``);
             False: unstamped (``/<controller>/commands``), paired with samples by count.
-        wait_for_answer: real time: start only after the primed round trip (see the module
-            docstring); False starts the clock right after sample 0.
+        wait_for_answer: real time: start only on a command after the primed round trip
+            (see the module docstring); False starts the clock right after sample 0.
         wait_for_recorder: also wait for ``recorder_ready`` (a recorder saw all of sample 0).
         command_timeout: [s] lockstep: a sample without a command for this long is stalled.
         grace: [s] the graph must be ready for this long before sample 0 (0 = at once).
@@ -114,7 +121,6 @@ class DriverLogic:
         self.answered = not (rules.wait_for_answer and not rules.lockstep)
         self.recorder_ready = not rules.wait_for_recorder
         self.republished = False  # sample 0 went out more than once
-        self._command_after_answer = False
         self._ready_since: float | None = None
         self._last_publish = -math.inf
         self._last_command = -math.inf
@@ -155,7 +161,7 @@ class DriverLogic:
                 self.republished = True
                 return self._published(now, Do.RESEND_STALLED)
             return Do.NOTHING
-        if self._realtime_ready():
+        if not rules.wait_for_answer and self.recorder_ready:
             return self._run(now, Do.START_CLOCK)
         if now - self._last_publish > rules.priming_period:
             self.republished = True
@@ -180,10 +186,8 @@ class DriverLogic:
         self.command = value
         self._last_command = now
         if not self.rules.lockstep:
-            if self.phase is Phase.PRIMING:
-                self._command_after_answer = self._command_after_answer or self.answered
-                if self._realtime_ready():
-                    return self._run(now, Do.START_CLOCK)
+            if self.phase is Phase.PRIMING and self._realtime_ready():
+                return self._run(now, Do.START_CLOCK)  # on this command, just received
             return Do.NOTHING
         if self.phase is Phase.RUNNING:
             self._last_progress = now
@@ -211,7 +215,10 @@ class DriverLogic:
             if self.rules.stamped_commands and self.command is not None:
                 return self._run(now, Do.STEP)
             return Do.NOTHING
-        return self._run(now, Do.START_CLOCK) if self._realtime_ready() else Do.NOTHING
+        if not self.rules.wait_for_answer:
+            return self._run(now, Do.START_CLOCK)
+        # The clock starts on the next command: sample 0 once more, so that one follows now.
+        return self._published(now, Do.RESEND) if self.answered else Do.NOTHING
 
     def finish(self) -> None:
         """The run is over (end of the scenario, a fall)."""
@@ -234,10 +241,11 @@ class DriverLogic:
         elif not self.answered:
             missing.append('control_effort stamped for sample 0 (the loop through observer, '
                            'reference and controller)')
-        elif not self._command_after_answer:
-            missing.append('a command after it (the actuation path)')
         if not self.recorder_ready:
             missing.append('recorder_ready')
+        if self.rules.wait_for_answer and self.answered and not self.rules.lockstep:
+            missing.append('a command after ' + ('that' if self.recorder_ready else 'both')
+                           + ' (the actuation path)')
         return missing
 
     # ------------------------------------------------------------------------------------
@@ -249,9 +257,8 @@ class DriverLogic:
         return now - max(self._last_publish, self._last_command) >= self.rules.drain
 
     def _realtime_ready(self) -> bool:
-        if not self.recorder_ready:
-            return False
-        return not self.rules.wait_for_answer or (self.answered and self._command_after_answer)
+        """Real time: all but the command the clock starts on is in."""
+        return self.recorder_ready and (self.answered or not self.rules.wait_for_answer)
 
     def _published(self, now: float, do: Do) -> Do:
         self._last_publish = now

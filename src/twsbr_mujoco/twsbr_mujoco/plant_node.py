@@ -30,10 +30,12 @@ end of the run: :mod:`twsbr_common.driver_logic`), with unstamped commands. Mode
     duplicates before counting. After sample 0 nothing is ever republished (a duplicate
     would shift the count); a stall is only logged.
 ``realtime``
-    After the same barrier, sample 0 is published (again every 0.2 s) with the robot held,
-    until ``control_effort`` stamped t_0 has come back (the loop adapter -> observer ->
-    reference -> controller is matched) and then a command from the adapter (whose own gate
-    forwards zero effort until it has seen the loop closed); then a wall-clock timer at
+    After the same barrier, sample 0 is published (again every 0.1 s, within the adapter's
+    0.2 s ``hold_timeout``) with the robot held, until ``control_effort`` stamped t_0 has come
+    back (the loop adapter -> observer -> reference -> controller is matched) and, with
+    ``wait_for_monitor``, ``recorder_ready``, and then a command from the adapter (whose own
+    gate forwards zero effort until it has seen the loop closed); on that command a
+    wall-clock timer at
     ``rate`` integrates with the last command held (zero-order hold, as ros2_control's
     effort interface) and publishes each tick; no ``/clock``. (Starting the clock on
     discovery alone let the robot fall now and then: the command link was matched a few

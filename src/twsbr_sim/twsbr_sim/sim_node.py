@@ -19,9 +19,10 @@ Modes (parameter ``mode``):
     reproduces the offline run.
 
 ``realtime``
-    After the same barrier, sample 0 is published (again every 0.2 s) with the plant held and
-    no torque applied, until ``control_effort`` stamped t_0 has come back and then a
-    ``wheel_effort_commands``: the whole loop is matched end to end, whatever the order in
+    After the same barrier, sample 0 is published (again every 0.1 s) with the plant held and
+    no torque applied, until ``control_effort`` stamped t_0 has come back (and, with
+    ``wait_for_monitor``, ``recorder_ready``) and then a ``wheel_effort_commands``, on which
+    the clock starts: the whole loop is matched end to end, whatever the order in
     which the nodes were started. Then a wall-clock timer at the control rate integrates the
     plant with the last ``wheel_effort_commands`` held (zero-order hold, ros2_control-like),
     starting with the command for sample 0, and publishes the measurement and ground truth
