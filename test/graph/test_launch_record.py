@@ -152,7 +152,7 @@ def test_launch_fails_loudly_when_the_bag_lost_messages(
     assert 'twsbr-launch: record exited with status 1' in err, err[-3000:]
     # Nothing else failed: the recorder's loss is the run's only problem.
     others = [ln for ln in lines if ln.startswith('twsbr-launch: ')
-              and (' exited ' in ln or 'timeout after' in ln)
+              and (' exited ' in ln or 'timeout after' in ln or ' did not exit ' in ln)
               and not ln.startswith('twsbr-launch: record ')]
     assert others == [], err[-3000:]
     assert 'twsbr-record: LOST ' in err, err[-3000:]

@@ -11,7 +11,14 @@ import sys
 
 import pytest
 
-from twsbr_bringup.processes import NATIVE_FRAMES, exited_early, stop_processes
+from twsbr_bringup.processes import (
+    NATIVE_FRAMES,
+    SIGINT_TIMEOUT_S,
+    TEARDOWN_S,
+    exited_early,
+    stop_processes,
+)
+from twsbr_common.runtime import EXIT_WAITS_S
 
 #: A child that installs its handlers, says so, and sleeps; ``IGNORE`` names the signals it
 #: ignores (a node hung at shutdown ignores SIGINT in effect).
@@ -83,3 +90,34 @@ def test_a_simulator_that_ends_the_run_is_not_a_node_that_exited_early() -> None
     finally:
         procs['controller'].kill()
         procs['controller'].wait(10)
+
+
+def test_a_node_is_given_its_own_exit_waits_and_the_teardown(
+    capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A node whose subscriber never acknowledges waits :data:`EXIT_WAITS_S` before it tears
+    down (twsbr_common.runtime): stopping it must not call that a hang."""
+    assert SIGINT_TIMEOUT_S >= EXIT_WAITS_S + TEARDOWN_S
+    slow = EXIT_WAITS_S + 0.5 * TEARDOWN_S  # its waits ran out, then a slow teardown [s]
+    code = ('import signal, sys, time\n'
+            f'signal.signal(signal.SIGINT, lambda *_: (time.sleep({slow}), sys.exit(0)))\n'
+            "print('ready', flush=True)\n"
+            'while True:\n    time.sleep(0.05)\n')
+    p = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout is not None and p.stdout.readline() == 'ready\n'
+    try:
+        assert stop_processes({'controller': p}) == {'controller': 0}
+        assert 'hung at exit' not in capsys.readouterr().err
+    finally:
+        p.stdout.close()
+
+
+def test_the_readme_states_the_stop_timeouts() -> None:
+    from twsbr_common.runtime import ACK_WAIT_S, EXECUTOR_SHUTDOWN_S
+    from twsbr_testing.paths import README
+
+    text = ' '.join(README.read_text().split())
+    assert (f'A node gets {SIGINT_TIMEOUT_S:g} s from its SIGINT to exit: its own waits at exit '
+            f'({EXECUTOR_SHUTDOWN_S:g} s for the executor, up to {ACK_WAIT_S:g} s for its '
+            f"reliable subscribers' acknowledgements) and {TEARDOWN_S:g} s to tear down") in text
+    assert f'did not exit within {SIGINT_TIMEOUT_S:g} s of SIGINT' in text

@@ -62,7 +62,7 @@ from std_msgs.msg import Empty
 from trajectory_msgs.msg import JointTrajectory
 
 from twsbr_bringup.container import GRAPH, BagRecorder, compose
-from twsbr_bringup.processes import exited_early, stop_processes
+from twsbr_bringup.processes import SIGINT_TIMEOUT_S, exited_early, stop_processes
 from twsbr_common import intraprocess, topics
 from twsbr_common.cdr import cdr_stamp_ns
 from twsbr_common.executors import check_environment, default_ros_env, make_executor
@@ -485,10 +485,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             while not monitor.complete() and time.monotonic() < deadline:
                 time.sleep(0.01)
     finally:
-        stop_processes(procs)
+        hung = {name for name, code in stop_processes(procs).items() if code is None}
         # Last: it closes the bag after the nodes have stopped (each waits until its
         # subscribers acknowledged what it published), with time to catch up.
-        stop_processes(recorder, RECORDER_STOP_TIMEOUT_S)
+        hung |= {name for name, code in stop_processes(recorder, RECORDER_STOP_TIMEOUT_S).items()
+                 if code is None}
         stopped.set_result(None)
         spinner.join(timeout=5.0)
         lost = bag.close() if bag is not None else None
@@ -502,7 +503,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(s, handler)
     # Every process that failed is named, also after another failure ended the run.
     for name, p in {**procs, **recorder}.items():
-        if p.returncode not in (0, None):
+        if name in hung:
+            limit = RECORDER_STOP_TIMEOUT_S if name in recorder else SIGINT_TIMEOUT_S
+            print(f'twsbr-launch: {name} did not exit within {limit:g} s of SIGINT (hung at '
+                  f'exit; stopped with status {p.returncode})', file=sys.stderr)
+            status = status or EXIT_NODE_FAILED
+        elif p.returncode not in (0, None):
             print(f'twsbr-launch: {name} exited with status {p.returncode}', file=sys.stderr)
             status = status or EXIT_NODE_FAILED
 

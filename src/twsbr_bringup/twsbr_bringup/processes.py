@@ -2,10 +2,12 @@
 ones that hang their stacks, SIGTERM and SIGKILL). One helper for ``twsbr-launch`` and the
 tests' graph harnesses.
 
-A twsbr node exits on SIGINT within a second or two (its executor stops, it destroys its
-node). One that does not is hung somewhere: it is asked for each thread's Python stack first
-(SIGUSR1; every node registers it, :mod:`twsbr_common.runtime`), so its stderr says where,
-then terminated.
+A twsbr node exits on SIGINT within a second or two (its executor stops, its reliable
+subscribers acknowledge, it destroys its node), at worst within its own bounded waits
+(:data:`~twsbr_common.runtime.EXIT_WAITS_S`: a subscriber that never acknowledges) and the
+teardown after them. One that takes longer is hung somewhere: it is asked for each thread's
+Python stack first (SIGUSR1; every node registers it, :mod:`twsbr_common.runtime`), so its
+stderr says where, then terminated.
 """
 
 from __future__ import annotations
@@ -18,8 +20,16 @@ import sys
 import time
 from collections.abc import Iterable, Mapping
 
+from twsbr_common.runtime import EXIT_WAITS_S
+
+#: Seconds a node gets to destroy its node, shut rclpy down and leave the interpreter after
+#: its own exit waits. A clean-clone CI run stopped a controller whose subscriber (the
+#: recorder, SIGSTOPped by the test) had not acknowledged: it waited its full 1 + 4 s and was
+#: still exiting when the 5 s SIGINT timeout then in force ran out (SIGUSR1 found it past
+#: Python's shutdown and killed it).
+TEARDOWN_S = 3.0
 #: Seconds a node gets to exit after SIGINT, then after SIGTERM, then after SIGKILL.
-SIGINT_TIMEOUT_S = 5.0
+SIGINT_TIMEOUT_S = EXIT_WAITS_S + TEARDOWN_S
 SIGTERM_TIMEOUT_S = 2.0
 SIGKILL_TIMEOUT_S = 5.0
 #: Seconds between SIGUSR1 and SIGTERM (faulthandler writes the stacks in its signal handler).
@@ -88,7 +98,12 @@ def stop_processes(procs: Mapping[str, subprocess.Popen], sigint_timeout: float 
             procs[name].send_signal(signal.SIGUSR1)
         time.sleep(STACKS_S)
         for name in hung:
-            print_native_stacks(name, procs[name].pid)
+            if procs[name].poll() is None:
+                print_native_stacks(name, procs[name].pid)
+            else:  # faulthandler is gone once the interpreter finalizes: SIGUSR1 kills
+                print(f'--- {name} (pid {procs[name].pid}) exited on SIGUSR1 with status '
+                      f'{procs[name].returncode}: it was past its Python code (finalizing)',
+                      file=sys.stderr, flush=True)
     for sig, timeout in ((signal.SIGTERM, SIGTERM_TIMEOUT_S), (signal.SIGKILL, SIGKILL_TIMEOUT_S)):
         _signal_and_wait([p for p in procs.values() if p.poll() is None], sig, timeout)
     return {name: None if name in hung else p.returncode for name, p in procs.items()}

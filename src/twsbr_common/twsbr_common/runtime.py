@@ -84,24 +84,36 @@ WAKE_PERIOD_S = 0.1
 #: that takes the repair, and every later sample the reader holds back until the gap is
 #: filled, with it: a recorder then misses the tail of the run.
 ACK_WAIT_S = 4.0
+#: Longest wait [s] for the executor to stop at exit (its callbacks in flight).
+EXECUTOR_SHUTDOWN_S = 1.0
+#: Longest a node's own exit waits [s] (the executor, then the acknowledgements) before it
+#: destroys its nodes: whoever stops a node gives it longer than this
+#: (:data:`twsbr_bringup.processes.SIGINT_TIMEOUT_S`).
+EXIT_WAITS_S = EXECUTOR_SHUTDOWN_S + ACK_WAIT_S
 
 
 def _no_op() -> None:
     """Callback of the wake-up timer."""
 
 
-def wait_for_acknowledgements(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
-    """Wait until every reliable subscriber acknowledged what ``node`` published.
+def wait_for_acknowledgements(nodes: Sequence[Node], timeout_s: float = ACK_WAIT_S
+                              ) -> list[tuple[Node, list[str]]]:
+    """Wait until every reliable subscriber acknowledged what ``nodes`` published.
 
-    Returns the topics still unacknowledged after ``timeout_s`` in all (a subscriber that
-    died without leaving the graph never acknowledges).
+    Returns each node with topics still unacknowledged after ``timeout_s`` in all, for all
+    the nodes together (a subscriber that died without leaving the graph never acknowledges;
+    a process of composed nodes waits no longer than one node).
     """
     deadline = time.monotonic() + timeout_s
     late = []
-    for pub in list(node.publishers):
-        left = max(0.0, deadline - time.monotonic())
-        if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-            late.append(pub.topic_name)
+    for node in nodes:
+        topics_late = []
+        for pub in list(node.publishers):
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                topics_late.append(pub.topic_name)
+        if topics_late:
+            late.append((node, topics_late))
     return late
 
 
@@ -320,14 +332,12 @@ def run_nodes(
         except (KeyboardInterrupt, ExternalShutdownException):
             return 0
         finally:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
     finally:
-        for node in nodes:
-            late = wait_for_acknowledgements(node)
-            if late:
-                node.get_logger().warning(
-                    f'not acknowledged by every subscriber within {ACK_WAIT_S:g} s: '
-                    f'{", ".join(late)} (a subscriber may miss the last messages)')
+        for node, late in wait_for_acknowledgements(nodes):
+            node.get_logger().warning(
+                f'not acknowledged by every subscriber within {ACK_WAIT_S:g} s: '
+                f'{", ".join(late)} (a subscriber may miss the last messages)')
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
