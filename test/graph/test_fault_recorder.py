@@ -16,6 +16,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -42,6 +43,7 @@ from twsbr_testing.fault_harness import (
     assert_no_crash_and_torque_limited,
     run_graph,
 )
+from twsbr_testing.stalls import rerun_after_machine_stall
 from twsbr_tools.loss import bag_stamps
 
 pytestmark = pytest.mark.ros
@@ -105,7 +107,11 @@ def test_a_fall_counts_as_stopped_safely_only_after_a_stall_after_the_kill() -> 
         assert stall_after_kill(_result(fault, gap, last), 2.01) is None
 
 
+@rerun_after_machine_stall
 def test_recorder_killed_mid_run_then_reindexed(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """Run once more after a failure only when the machine stalled meanwhile (as the fault
+    suite's real-time rows), each attempt with its own recorder, bag and logs."""
+    tmp_path = Path(tempfile.mkdtemp(prefix='attempt', dir=tmp_path))
     bag = tmp_path / 'bag'
     # Started before the graph: a process starting up takes a core of the two for a second or
     # two, which a real-time run mid-way cannot spare on this machine.
