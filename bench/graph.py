@@ -483,12 +483,15 @@ def _met(ok: bool) -> str:
 
 
 def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
-             prof: dict[str, object] | None = None) -> str:
+             prof: dict[str, object] | None = None,
+             prof_processes: dict[str, object] | None = None) -> str:
     """The README block (between :data:`README_BEGIN` and :data:`README_END`) of one run's
     figures, as written by ``--json``; with ``hot`` (``bench/hot_path.py --json``) the hot
-    path before / after, with ``prof`` (``bench/profile_graph.py --json``) the profile."""
+    path before / after, with ``prof`` (``bench/profile_graph.py --json``) the composed
+    profile, with ``prof_processes`` (``bench/profile_processes.py --json``) the perf profile
+    of the four processes and of the composed graph."""
     if not fig:
-        return _hot_and_profile([README_BEGIN], hot, prof)
+        return _hot_and_profile([README_BEGIN], hot, prof, prof_processes)
     cpu = fig['lockstep_cpu_us_per_step']
     proc_cpu = cpu['processes']
     comp, proc = fig['lockstep_composed_steps_per_s'], fig['lockstep_processes_steps_per_s']
@@ -543,11 +546,12 @@ def markdown(fig: dict[str, object], hot: dict[str, object] | None = None,
                      f'{us(row["max_us"])} | {row["missed"]} | {verdict} |')
     lines += ['', 'missed: samples whose measurement -> command latency exceeds 1 ms or that got '
               'no command, plus the ticks the simulator fell behind wall time.']
-    return _hot_and_profile(lines, hot, prof)
+    return _hot_and_profile(lines, hot, prof, prof_processes)
 
 
 def _hot_and_profile(lines: list[str], hot: dict[str, object] | None,
-                     prof: dict[str, object] | None) -> str:
+                     prof: dict[str, object] | None,
+                     prof_processes: dict[str, object] | None = None) -> str:
     """:func:`markdown`'s hot-path and profile tables after ``lines``, and the end marker."""
     if hot is not None:
         before, after = hot['before'], hot['after']
@@ -572,8 +576,50 @@ def _hot_and_profile(lines: list[str], hot: dict[str, object] | None,
                   '| group | us per step | share |', '|---|---|---|']
         for name, g in prof['groups'].items():
             lines.append(f'| {name} | {g["us_per_step"]:.0f} | {100 * g["share"]:.0f} % |')
+    if prof_processes is not None:
+        lines += ['', *processes_profile_lines(prof_processes)]
     lines.append(README_END)
     return '\n'.join(lines)
+
+
+def processes_profile_lines(prof: dict[str, dict[str, object]]) -> list[str]:
+    """The perf profile (``bench/profile_processes.py --json``: its ``processes`` and
+    ``composed`` runs) as a table: CPU per step [us] of each process by group, the samples'
+    sum, the process's ``/proc`` time and context switches; a column per process."""
+    runs = [prof['processes'], prof['composed']]
+    columns = [(run, name) for run in runs for name in run['nodes']]
+    groups = list(dict.fromkeys(g for run, name in columns
+                                for g in run['nodes'][name]['us_per_step']))
+
+    def node(run: dict[str, object], name: str) -> dict[str, object]:
+        return run['nodes'][name]  # type: ignore[index]
+
+    def row(label: str, values: list[float]) -> str:
+        return f'| {label} | ' + ' | '.join(f'{v:.0f}' for v in values) + ' |'
+
+    sampled = [sum(node(r, n)['us_per_step'].values()) for r, n in columns]
+    proc = [node(r, n)['proc_us_per_step'] for r, n in columns]
+    p, c = runs
+    cover = [100 * sum(sum(node(run, n)['us_per_step'].values()) for n in run['nodes'])
+             / sum(node(run, n)['proc_us_per_step'] for n in run['nodes']) for run in runs]
+    header = [n for _, n in columns]
+    return [f'Profile of a lockstep step (`bench/profile_processes.py`, '
+            f'`bench/results/profile_processes.json`: `perf record -e cpu-clock` of every '
+            f'thread, one sample per {p["period_us"]:g} us of its CPU time, '
+            f'{p["window_s"]:.0f} s of a four-process run at {p["steps_per_s"]:.0f} steps/s '
+            f'and of a composed run at {c["steps_per_s"]:.0f} steps/s, load average '
+            f'{c["load_average"]}), CPU per step [us]:', '',
+            f'| | {" | ".join(header)} |', '|---|' + '---|' * len(columns),
+            *(row(f'executor: {g}' if not g.startswith(('Fast DDS threads', 'other threads'))
+                  else g, [node(r, n)['us_per_step'].get(g, 0.0) for r, n in columns])
+              for g in groups),
+            row('all samples', sampled),
+            row('the process\'s CPU time (`/proc`)', proc),
+            row('not sampled (`/proc` minus the samples)', [b - a for a, b in zip(sampled, proc)]),
+            row('context switches per step, all threads (`/proc`)',
+                [node(r, n)['context_switches_per_step'] for r, n in columns]),
+            '', f'The samples cover {cover[0]:.0f} % (four processes) and {cover[1]:.0f} % '
+            '(composed) of the CPU time `/proc` counts (see the bench\'s docstring).']
 
 
 #: The committed figures the README block is made of (``--readme``).
@@ -581,17 +627,19 @@ RESULTS = Path(__file__).resolve().with_name('results')
 
 
 def results_markdown(results: Path = RESULTS) -> str:
-    """:func:`markdown` of the committed ``graph.json``, ``hot_path.json``, ``profile.json``."""
+    """:func:`markdown` of the committed ``graph.json``, ``hot_path.json``, ``profile.json``,
+    ``profile_processes.json``."""
     def load(name: str) -> dict[str, object] | None:
         path = results / name
         return json.loads(path.read_text()) if path.exists() else None
 
     fig = load('graph.json')
+    extra = load('hot_path.json'), load('profile.json'), load('profile_processes.json')
     if fig is None:  # no run committed yet: say so rather than show numbers of another tree
-        block = markdown({}, load('hot_path.json'), load('profile.json'))
+        block = markdown({}, *extra)
         return block.replace(README_BEGIN, README_BEGIN + '\nNo run of `bench/graph.py` on this '
                              'tree committed yet (`bench/results/graph.json`).', 1)
-    return markdown(fig, load('hot_path.json'), load('profile.json'))
+    return markdown(fig, *extra)
 
 
 def main(argv: list[str] | None = None) -> int:
