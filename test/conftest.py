@@ -12,6 +12,7 @@ import rclpy
 from rclpy.context import Context
 
 from twsbr_testing.domains import release_domain_id, reserve_domain_id
+from twsbr_testing.shm import clean_dead_shared_memory
 
 #: Where the twsbr_testing helper package lives (pytest puts it on sys.path: pyproject.toml).
 SUPPORT_DIR = Path(__file__).resolve().parent / 'support'
@@ -27,6 +28,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if not os.environ.get('ROS_LOG_DIR'):
         _session_log_dir = tempfile.TemporaryDirectory(prefix='twsbr-test-roslog-')
         os.environ['ROS_LOG_DIR'] = _session_log_dir.name
+    clean_dead_shared_memory()  # what earlier runs' dead processes left (twsbr_testing.shm)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
@@ -37,7 +39,9 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 @pytest.fixture
 def ros_env(tmp_path: Path) -> Iterator[dict[str, str]]:
     """Environment for ROS subprocesses: LOCALHOST discovery, a domain ID unique to this
-    test (reserved across processes on this machine), and ROS_LOG_DIR under ``tmp_path``."""
+    test (reserved across processes on this machine), and ROS_LOG_DIR under ``tmp_path``.
+    Afterwards, the shared-memory files of the test's dead processes are removed, so that no
+    later test reopens one of their ports (:mod:`twsbr_testing.shm`)."""
     domain_id = reserve_domain_id()
     log_dir = tmp_path / 'ros_log'
     log_dir.mkdir()
@@ -53,6 +57,7 @@ def ros_env(tmp_path: Path) -> Iterator[dict[str, str]]:
     try:
         yield env
     finally:
+        clean_dead_shared_memory()
         release_domain_id(domain_id)
 
 
